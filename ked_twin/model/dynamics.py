@@ -1,0 +1,186 @@
+"""The five equations of motion of MODEL.md, with the hooks effects plug into.
+
+State: q = [alpha1, alpha2, beta3, gamma4, gamma5] (rad), v = dq/dt (rad/s).
+The machine, the speed and every hook are packed once into a float vector `p` (indices
+below) and the cam law into a table; the compiled kernels only read those, so an effect
+changes numbers in `p` or in the table, never the integrator.
+
+Hooks (all zero in the nominal machine):
+- input: alpha0 = Omega*t + RIP_A * sin(RIP_N * Omega*t + RIP_PH)
+- torque on J5 depending on its angle: -UNB_T * sin(gamma5 + UNB_PH)
+- a Coulomb-type torque on J5 inside a camshaft-angle window: bound PL_T, [PL_FROM, PL_TO) rad
+- a transmission error on belt element TE_EL (1, 2 or 4): delta += TE_A * sin(TE_N * upstream angle)
+- the cam law: any change is made to the table (see cam_law.CamLaw.table)
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .elements import backlash_torque, cam_torque, smooth_sign
+from .machine import Machine
+
+TWO_PI = 2.0 * math.pi
+
+(J1, J2, J3, J4, J5, K1, K2, K3L, K3H, K4, K5, Q, TAUB, G1, G2, G3, G4, MFB1, MFB2, MFB4,
+ MF1, MF2, MF3, MF4, OMEGA, RIGID, RIP_A, RIP_N, RIP_PH, UNB_T, UNB_PH, PL_T, PL_FROM, PL_TO,
+ TE_A, TE_N, TE_EL, NP) = range(38)
+
+
+def rpm_to_omega(rpm: float) -> float:
+    """Camshaft speed rpm -> Omega rad/s."""
+    return rpm * TWO_PI / 60.0
+
+
+def pack(m: Machine, rpm: float) -> np.ndarray:
+    """The parameter vector of machine m driven at rpm (nominal hooks: all zero)."""
+    p = np.zeros(NP)
+    for idx, name in ((J1, "J1"), (J2, "J2"), (J3, "J3"), (J4, "J4"), (J5, "J5"), (K1, "k1"),
+                      (K2, "k2"), (K3L, "k3_low"), (K3H, "k3_high"), (K4, "k4"), (K5, "k5"),
+                      (Q, "q"), (TAUB, "tau_b"), (G1, "g1"), (G2, "g2"), (G3, "g3"), (G4, "g4"),
+                      (MFB1, "Mfb1"), (MFB2, "Mfb2"), (MFB4, "Mfb4"), (MF1, "Mf1"),
+                      (MF2, "Mf2"), (MF3, "Mf3"), (MF4, "Mf4")):
+        p[idx] = getattr(m, name)
+    p[OMEGA] = rpm_to_omega(rpm)
+    p[RIGID] = 1.0 if m.rigid_drive else 0.0
+    return p
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def cam_eval(tab: np.ndarray, a2: float) -> tuple[float, float]:
+    """B(alpha2) and tau_c(alpha2) from the table by quintic Hermite interpolation."""
+    n = tab.shape[0]
+    h = TWO_PI / n
+    x = (a2 - TWO_PI * math.floor(a2 / TWO_PI)) / h
+    i = int(x)
+    if i >= n:
+        i = n - 1
+    s = x - i
+    j = i + 1 if i + 1 < n else 0
+    f0, d0, c0 = tab[i, 0], tab[i, 1] * h, tab[i, 2] * h * h
+    f1, d1, c1 = tab[j, 0], tab[j, 1] * h, tab[j, 2] * h * h
+    s2 = s * s
+    s3 = s2 * s
+    s4 = s3 * s
+    s5 = s4 * s
+    B = ((1 - 10 * s3 + 15 * s4 - 6 * s5) * f0 + (s - 6 * s3 + 8 * s4 - 3 * s5) * d0
+         + (0.5 * s2 - 1.5 * s3 + 1.5 * s4 - 0.5 * s5) * c0 + (0.5 * s3 - s4 + 0.5 * s5) * c1
+         + (-4 * s3 + 7 * s4 - 3 * s5) * d1 + (10 * s3 - 15 * s4 + 6 * s5) * f1)
+    dB = ((-30 * s2 + 60 * s3 - 30 * s4) * (f0 - f1) + (1 - 18 * s2 + 32 * s3 - 15 * s4) * d0
+          + (s - 4.5 * s2 + 6 * s3 - 2.5 * s4) * c0 + (1.5 * s2 - 4 * s3 + 2.5 * s4) * c1
+          + (-12 * s2 + 28 * s3 - 15 * s4) * d1)
+    return B, dB / h
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def input_motion(p: np.ndarray, t: float) -> tuple[float, float, float]:
+    """alpha0, dalpha0, ddalpha0 of the drive at time t (s)."""
+    om = p[OMEGA]
+    a0 = om * t
+    da0 = om
+    dda0 = 0.0
+    amp = p[RIP_A]
+    if amp != 0.0:
+        n = p[RIP_N]
+        ph = n * om * t + p[RIP_PH]
+        a0 += amp * math.sin(ph)
+        da0 += amp * n * om * math.cos(ph)
+        dda0 -= amp * (n * om) ** 2 * math.sin(ph)
+    return a0, da0, dda0
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _te(p: np.ndarray, el: int, angle: float, rate: float) -> tuple[float, float]:
+    """Transmission error added to delta and ddelta of belt element el."""
+    if p[TE_A] == 0.0 or int(p[TE_EL]) != el:
+        return 0.0, 0.0
+    ph = p[TE_N] * angle
+    return p[TE_A] * math.sin(ph), p[TE_A] * p[TE_N] * math.cos(ph) * rate
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def in_window(p: np.ndarray, a2: float) -> bool:
+    """True when the camshaft angle lies in the process-load window."""
+    if p[PL_T] == 0.0:
+        return False
+    a = a2 % TWO_PI
+    lo, hi = p[PL_FROM], p[PL_TO]
+    if lo <= hi:
+        return lo <= a < hi
+    return a >= lo or a < hi
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def smooth_forces(p: np.ndarray, tab: np.ndarray, t: float, q: np.ndarray, v: np.ndarray,
+                  F: np.ndarray) -> tuple[bool, bool, bool, float, float, float, float]:
+    """Elastic, viscous and position-dependent torques on each inertia, written into F (N m).
+
+    Friction is left out: the caller resolves it (set-valued in the integrator, regularized in
+    the reference). Returns (gap1, gap2, gap4, dalpha0, T3, T4, T5); gap_i says element i is
+    traversing its backlash, where its traverse friction acts.
+    """
+    a0, da0, _ = input_motion(p, t)
+    q_ = p[Q]
+    if p[RIGID] != 0.0:
+        a1 = a2 = a0
+        v1 = v2 = da0
+    else:
+        a1, a2, v1, v2 = q[0], q[1], v[0], v[1]
+    e, de = _te(p, 1, a0, da0)
+    T1, gap1 = backlash_torque(a0 - a1 + e, da0 - v1 + de, p[K1], q_ * p[K1], p[G1])
+    e, de = _te(p, 2, a1, v1)
+    T2, gap2 = backlash_torque(a1 - a2 + e, v1 - v2 + de, p[K2], q_ * p[K2], p[G2])
+    B, tc = cam_eval(tab, a2)
+    T3 = cam_torque(B - q[2], tc * v2 - v[2], p[K3L], p[K3H], q_, p[G3])
+    tb = p[TAUB]
+    e, de = _te(p, 4, q[2], v[2])
+    T4, gap4 = backlash_torque(tb * q[2] - q[3] + e, tb * v[2] - v[3] + de, p[K4], q_ * p[K4],
+                               p[G4])
+    T5 = p[K5] * (q[3] - q[4]) + q_ * p[K5] * (v[3] - v[4])
+    F[0] = T1 - T2
+    F[1] = T2 - tc * T3
+    F[2] = T3 - tb * T4
+    F[3] = T4 - T5
+    F[4] = T5 - p[UNB_T] * math.sin(q[4] + p[UNB_PH]) if p[UNB_T] != 0.0 else T5
+    return gap1, gap2, gap4, da0, T3, T4, T5
+
+
+@njit(cache=True, error_model="numpy")
+def rhs_regularized(t: float, y: np.ndarray, p: np.ndarray, tab: np.ndarray, v_s: float) -> np.ndarray:
+    """dy/dt of y = [q, v] with every friction as Mf * tanh(v / v_s): the reference path's law."""
+    q = y[:5]
+    v = y[5:].copy()
+    F = np.empty(5)
+    a0, da0, dda0 = input_motion(p, t)
+    if p[RIGID] != 0.0:
+        v[0] = v[1] = da0
+    gap1, gap2, gap4, da0, _, _, _ = smooth_forces(p, tab, t, q, v, F)
+    F[0] -= p[MF1] * smooth_sign(v[0], v_s)
+    F[1] -= p[MF2] * smooth_sign(v[1], v_s)
+    F[2] -= p[MF3] * smooth_sign(v[2], v_s)
+    F[3] -= p[MF4] * smooth_sign(v[3], v_s)
+    if gap1:
+        F[0] += p[MFB1] * smooth_sign(da0 - v[0], v_s)
+    if gap2:
+        t2 = p[MFB2] * smooth_sign(v[0] - v[1], v_s)
+        F[0] -= t2
+        F[1] += t2
+    if gap4:
+        t4 = p[MFB4] * smooth_sign(p[TAUB] * v[2] - v[3], v_s)
+        F[2] -= p[TAUB] * t4
+        F[3] += t4
+    if in_window(p, q[1] if p[RIGID] == 0.0 else a0):
+        F[4] -= p[PL_T] * smooth_sign(v[4], v_s)
+    dy = np.empty(10)
+    dy[:5] = v
+    dy[5] = F[0] / p[J1]
+    dy[6] = F[1] / p[J2]
+    dy[7] = F[2] / p[J3]
+    dy[8] = F[3] / p[J4]
+    dy[9] = F[4] / p[J5]
+    if p[RIGID] != 0.0:
+        dy[5] = dy[6] = dda0
+    return dy

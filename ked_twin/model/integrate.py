@@ -1,0 +1,333 @@
+"""The finite-difference stepper, steady state by shooting, sampling per time and per cam angle.
+
+Scheme: semi-implicit (symplectic) Euler, i.e. the central difference of the paper's
+finite-difference method on positions: v+ = v + dt*(F(q, v) + R)/J, q+ = q + dt*v+. It is
+stable for omega_max*dt < 2; the step is a fraction of the period of the highest natural
+frequency of the simplified linear model (modal.py): dt = 1 / (STEPS_PER_PERIOD * f_max), then
+shortened so a cycle holds a whole number of steps.
+
+Friction (Coulomb on J1..J4, traverse friction in the belt backlashes, the process-load hook)
+is resolved as the set-valued law it is, implicitly in the new velocity: each friction torque
+R_j lies in [-Mf_j, Mf_j] and either stops its relative velocity within the step or saturates
+against it (projected Gauss-Seidel on the few coupled friction contacts). There is no
+regularization parameter and no step limit from stiff regularized friction.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from . import dynamics as d
+from .dynamics import cam_eval, in_window, input_motion, smooth_forces
+from .machine import Machine
+
+STEPS_PER_PERIOD = 16  # steps per period of the highest natural frequency (see README)
+TWO_PI = 2.0 * math.pi
+
+# Columns of a recorded trajectory.
+COLS = ("t", "alpha1", "alpha2", "beta3", "gamma4", "gamma5",
+        "dalpha1", "dalpha2", "dbeta3", "dgamma4", "dgamma5", "ddgamma5", "T3", "T4")
+C = {name: i for i, name in enumerate(COLS)}
+NCOL = len(COLS)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _add_contact(c, nc, i_a, g_a, i_b, g_b, offset, bound, imp0, Jinv):
+    """Append a friction contact: w = offset + g_a*v[i_a] + g_b*v[i_b], |impulse| <= bound."""
+    c[nc, 0], c[nc, 1], c[nc, 2], c[nc, 3], c[nc, 4], c[nc, 5] = i_a, g_a, i_b, g_b, offset, bound
+    s = g_a * g_a * Jinv[i_a] + (g_b * g_b * Jinv[i_b] if i_b >= 0 else 0.0)
+    c[nc, 6] = 1.0 / s
+    c[nc, 7] = imp0
+    return nc + 1
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _solve_contacts(c, nc, v, Jinv):
+    """Projected Gauss-Seidel: each impulse in [-bound, bound], stopping its w or saturating."""
+    for _it in range(200):
+        dmax = 0.0
+        for j in range(nc):
+            ia = int(c[j, 0])
+            ib = int(c[j, 2])
+            w = c[j, 4] + c[j, 1] * v[ia]
+            if ib >= 0:
+                w += c[j, 3] * v[ib]
+            pn = c[j, 7] - c[j, 6] * w
+            bnd = c[j, 5]
+            if pn > bnd:
+                pn = bnd
+            elif pn < -bnd:
+                pn = -bnd
+            dp = pn - c[j, 7]
+            if dp != 0.0:
+                c[j, 7] = pn
+                v[ia] += c[j, 1] * dp * Jinv[ia]
+                if ib >= 0:
+                    v[ib] += c[j, 3] * dp * Jinv[ib]
+                a = abs(dp) / bnd
+                if a > dmax:
+                    dmax = a
+        if dmax < 1e-12:
+            break
+
+
+@njit(cache=True, error_model="numpy")
+def _run(p, tab, q, v, t0, dt, n_steps, stride, out):
+    """Advance (q, v) in place by n_steps from t0; record every stride-th state into out."""
+    J = np.empty(5)
+    J[0], J[1], J[2], J[3], J[4] = p[d.J1], p[d.J2], p[d.J3], p[d.J4], p[d.J5]
+    Jinv = 1.0 / J
+    F = np.empty(5)
+    rigid = p[d.RIGID] != 0.0
+    first = 2 if rigid else 0
+    tb = p[d.TAUB]
+    mf = np.empty(4)
+    mf[0], mf[1], mf[2], mf[3] = p[d.MF1], p[d.MF2], p[d.MF3], p[d.MF4]
+    cimp = np.zeros(4)
+    contacts = np.empty((8, 8))
+    k = 0
+    for n in range(n_steps):
+        t = t0 + n * dt
+        if rigid:
+            a0, da0, _ = input_motion(p, t)
+            q[0] = q[1] = a0
+            v[0] = v[1] = da0
+        gap1, gap2, gap4, da0, T3, T4, T5 = smooth_forces(p, tab, t, q, v, F)
+        v5_old = v[4]
+        for i in range(first, 5):
+            v[i] += dt * F[i] * Jinv[i]
+        # Coulomb friction on one inertia, in closed form: it stops it within the step or slides
+        for i in range(first, 4):
+            b = mf[i] * dt * Jinv[i]
+            if v[i] > b:
+                v[i] -= b
+                cimp[i] = -mf[i] * dt
+            elif v[i] < -b:
+                v[i] += b
+                cimp[i] = mf[i] * dt
+            else:
+                cimp[i] = -v[i] * J[i]
+                v[i] = 0.0
+        # friction contacts that couple inertias: traverse friction in a backlash, process load
+        nc = 0
+        if not rigid:
+            if gap1 and p[d.MFB1] > 0.0:
+                nc = _add_contact(contacts, nc, 0, -1.0, -1, 0.0, da0, p[d.MFB1] * dt, 0.0, Jinv)
+            if gap2 and p[d.MFB2] > 0.0:
+                nc = _add_contact(contacts, nc, 0, 1.0, 1, -1.0, 0.0, p[d.MFB2] * dt, 0.0, Jinv)
+        if gap4 and p[d.MFB4] > 0.0:
+            nc = _add_contact(contacts, nc, 2, tb, 3, -1.0, 0.0, p[d.MFB4] * dt, 0.0, Jinv)
+        if p[d.PL_T] != 0.0 and in_window(p, q[1]):
+            nc = _add_contact(contacts, nc, 4, 1.0, -1, 0.0, 0.0, p[d.PL_T] * dt, 0.0, Jinv)
+        if nc > 0:
+            for i in range(first, 4):
+                if mf[i] > 0.0:
+                    nc = _add_contact(contacts, nc, i, 1.0, -1, 0.0, 0.0, mf[i] * dt, cimp[i], Jinv)
+            _solve_contacts(contacts, nc, v, Jinv)
+        if stride > 0 and n % stride == 0 and k < out.shape[0]:
+            out[k, 0] = t
+            for i in range(5):
+                out[k, 1 + i] = q[i]
+                out[k, 6 + i] = v[i]
+            out[k, 10] = v5_old
+            out[k, 11] = (v[4] - v5_old) / dt
+            out[k, 12] = T3
+            out[k, 13] = T4
+            k += 1
+        for i in range(5):
+            q[i] += dt * v[i]
+    return k
+
+
+@njit(cache=True, error_model="numpy")
+def _kinematic_state(p, tab, t):
+    """The rigid kinematic state at time t: every inertia where a rigid mechanism puts it."""
+    a0, da0, _ = input_motion(p, t)
+    B, tc = cam_eval(tab, a0)
+    tb = p[d.TAUB]
+    q = np.array([a0, a0, B, tb * B, tb * B])
+    v = np.array([da0, da0, tc * da0, tb * tc * da0, tb * tc * da0])
+    return q, v
+
+
+def highest_frequency(m: Machine) -> float:
+    """Highest natural frequency (Hz) of the simplified linear model, with k3_high."""
+    from .modal import natural_frequencies
+
+    return float(natural_frequencies(m, "high")[0][-1])
+
+
+@dataclass
+class Sim:
+    """A machine at a speed, ready to step: parameters, cam table, the step and the state."""
+
+    p: np.ndarray
+    tab: np.ndarray
+    dt: float
+    q: np.ndarray
+    v: np.ndarray
+    t: float = 0.0
+
+    @property
+    def period(self) -> float:
+        """Cycle period (s) of the drive: one camshaft revolution at the set speed."""
+        return TWO_PI / self.p[d.OMEGA]
+
+    def run(self, n_steps: int, stride: int = 1) -> np.ndarray:
+        """Advance n_steps; return every stride-th state as rows of COLS."""
+        n_out = (n_steps + stride - 1) // stride if stride > 0 else 0
+        out = np.empty((n_out, NCOL))
+        k = _run(self.p, self.tab, self.q, self.v, self.t, self.dt, n_steps, stride, out)
+        self.t += n_steps * self.dt
+        return out[:k]
+
+    def state(self) -> np.ndarray:
+        return np.concatenate([self.q, self.v])
+
+    def set_state(self, x: np.ndarray, t: float | None = None) -> None:
+        self.q[:] = x[:5]
+        self.v[:] = x[5:]
+        if t is not None:
+            self.t = t
+
+
+def steps_per_cycle(m: Machine, rpm: float, steps_per_period: float = STEPS_PER_PERIOD,
+                    multiple_of: int = 1) -> int:
+    """Whole number of steps in one cycle, with dt <= 1/(steps_per_period*f_max)."""
+    T = 60.0 / rpm
+    dt_max = 1.0 / (steps_per_period * highest_frequency(m))
+    n = math.ceil(T / dt_max)
+    return multiple_of * math.ceil(n / multiple_of)
+
+
+def make_sim(m: Machine, rpm: float, p: np.ndarray | None = None, tab: np.ndarray | None = None,
+             steps_per_period: float = STEPS_PER_PERIOD, multiple_of: int = 1) -> Sim:
+    """A Sim of machine m at rpm, started from the rigid kinematic state at t = 0.
+
+    p and tab default to the nominal packing of m; effects pass modified ones.
+    """
+    p = d.pack(m, rpm) if p is None else p
+    tab = m.cam_law.table() if tab is None else tab
+    n = steps_per_cycle(m, rpm, steps_per_period, multiple_of)
+    dt = (60.0 / rpm) / n
+    q, v = _kinematic_state(p, tab, 0.0)
+    return Sim(p=p, tab=tab, dt=dt, q=q, v=v)
+
+
+def shift_per_cycle() -> np.ndarray:
+    """What one cycle adds to the state: alpha1 and alpha2 turn once, the rest repeats."""
+    s = np.zeros(10)
+    s[0] = s[1] = TWO_PI
+    return s
+
+
+def cycle_change(a: np.ndarray, b: np.ndarray) -> float:
+    """Cycle-to-cycle change: rms(a - b) / rms(b) of two cycles on the same grid."""
+    return float(np.sqrt(np.mean((a - b) ** 2)) / max(np.sqrt(np.mean(b**2)), 1e-300))
+
+
+@dataclass
+class SteadyState:
+    """The steady response of a machine at a speed, one cycle from t = 0 (alpha0 = 0)."""
+
+    sim: Sim
+    x0: np.ndarray            # state at the cycle start
+    periodic: bool            # a repeating cycle exists and is reached
+    change: float             # cycle-to-cycle change of the rocker acceleration (rms ratio)
+    multipliers: np.ndarray   # Floquet multipliers of the cycle map (|mu| > 1: unstable)
+    cycles: list[np.ndarray]  # recorded cycles (rows of COLS), one when periodic
+    method: str               # "shooting" or "transient"
+
+    @property
+    def cycle(self) -> np.ndarray:
+        """The last recorded cycle, every step, rows of COLS."""
+        return self.cycles[-1]
+
+    def per_angle(self, n: int = 720, col: str = "ddgamma5", cycle: int = -1) -> np.ndarray:
+        """A column of the cycle on n points of camshaft angle alpha2 in [0, 2*pi)."""
+        return per_angle(self.cycles[cycle], n, col)
+
+
+def per_angle(rec: np.ndarray, n: int, col: str) -> np.ndarray:
+    """Resample a recorded cycle onto n uniform camshaft angles (alpha2 from the cycle start)."""
+    a2 = rec[:, C["alpha2"]]
+    a2 = a2 - TWO_PI * math.floor(a2[0] / TWO_PI + 0.5)
+    grid = np.arange(n) * (TWO_PI / n)
+    return np.interp(grid, a2, rec[:, C[col]], period=None)
+
+
+def _cycle_map(sim: Sim, x: np.ndarray, n: int) -> np.ndarray:
+    sim.set_state(x, 0.0)
+    sim.run(n, 0)
+    return sim.state()
+
+
+def steady_state(m: Machine, rpm: float, p: np.ndarray | None = None,
+                 tab: np.ndarray | None = None, tol: float = 1e-2, newton_tol: float = 1e-3,
+                 warmup_cycles: int = 4,
+                 max_newton: int = 12, check_cycles: int = 6,
+                 steps_per_period: float = STEPS_PER_PERIOD, multiple_of: int = 1) -> SteadyState:
+    """Find the periodic state by shooting (Newton on the one-cycle map), then verify it.
+
+    The low modes are almost undamped, so waiting for the transient costs tens of seconds of
+    machine time; Newton converges in a few cycle evaluations instead. The map is only
+    piecewise smooth (stick-slip, backlash), so Newton stops once consecutive cycles differ
+    by less than newton_tol. The result is checked by running check_cycles more cycles: if they
+    differ by more than tol (the orbit is unstable or absent: backlash rattle), `periodic` is
+    False and `cycles` holds them all. tol defaults to 1 %: the scheme's own cycle-to-cycle
+    noise is 0.1-0.4 % at 160 rpm with the default step, while rattling speeds change by 4-50 %.
+    """
+    sim = make_sim(m, rpm, p, tab, steps_per_period, multiple_of)
+    n = round(sim.period / sim.dt)
+    shift = shift_per_cycle()
+    x = sim.state()
+    for _ in range(warmup_cycles):
+        x = _cycle_map(sim, x, n) - shift
+    scale = np.array([1e-7] * 5 + [1e-5] * 5)
+    mult = np.full(10, np.nan)
+
+    def change_from(x: np.ndarray) -> tuple[float, np.ndarray]:
+        sim.set_state(x, 0.0)
+        a = sim.run(n, 1)[:, C["ddgamma5"]]
+        xn = sim.state() - shift
+        sim.set_state(xn, 0.0)
+        return cycle_change(sim.run(n, 1)[:, C["ddgamma5"]], a), xn
+
+    best, x_next = change_from(x)
+    for _ in range(max_newton):
+        if best < newton_tol:
+            break
+        r = x_next - x
+        Jm = np.empty((10, 10))
+        for j in range(10):
+            xp = x.copy()
+            xp[j] += scale[j]
+            Jm[:, j] = (_cycle_map(sim, xp, n) - shift - xp - r) / scale[j]
+        mult = np.linalg.eigvals(Jm + np.eye(10))
+        dx = np.linalg.lstsq(Jm, -r, rcond=1e-10)[0]
+        # the map is only piecewise smooth (stick-slip, backlash): damp the step until it helps
+        lam = 1.0
+        while lam > 0.05:
+            ch, xn = change_from(x + lam * dx)
+            if ch < best:
+                x, best, x_next = x + lam * dx, ch, xn
+                break
+            lam *= 0.5
+        else:
+            break
+    x0 = x.copy()
+    sim.set_state(x, 0.0)
+    cycles = []
+    for _ in range(check_cycles):
+        rec = sim.run(n, 1)
+        cycles.append(rec)
+        sim.set_state(sim.state() - shift, 0.0)
+    acc = [c[:, C["ddgamma5"]] for c in cycles]
+    change = max(cycle_change(acc[i], acc[i - 1]) for i in range(1, len(acc)))
+    periodic = change < tol
+    return SteadyState(sim=sim, x0=x0, periodic=periodic, change=change, multipliers=mult,
+                       cycles=cycles[-1:] if periodic else cycles, method="shooting")

@@ -1,0 +1,109 @@
+"""The finite-difference model against the reference, the paper's figures and MODEL.md's map."""
+
+import numpy as np
+import pytest
+from scipy.signal import butter, sosfiltfilt
+
+from ked_twin.model.integrate import C, cycle_change, make_sim, steady_state
+from ked_twin.model.machine import nominal
+from ked_twin.model.reference import run_reference
+
+M = nominal()
+
+
+def rms(x):
+    return float(np.sqrt(np.mean(np.asarray(x) ** 2)))
+
+
+@pytest.fixture(scope="module")
+def steady():
+    return {rpm: steady_state(M, rpm) for rpm in (160.0, 400.0)}
+
+
+def _reference_cycle(ss, rpm, v_s=1e-3):
+    sim = make_sim(M, rpm)
+    sim.set_state(ss.x0, 0.0)
+    return run_reference(sim, sim.period, t_eval=ss.cycle[:, 0], v_s=v_s)
+
+
+@pytest.mark.parametrize("rpm", [160.0, 400.0])
+def test_matches_solve_ivp_reference(steady, rpm):
+    ss = steady[rpm]
+    assert ss.periodic
+    a = ss.cycle[:, C["ddgamma5"]]
+    ref = _reference_cycle(ss, rpm)[:, C["ddgamma5"]]
+    assert rms(a) == pytest.approx(rms(ref), rel=5e-3)
+    assert cycle_change(a, ref) < 0.03  # pointwise too, not only in RMS
+
+
+@pytest.mark.parametrize("rpm", [160.0, 400.0])
+def test_step_convergence(steady, rpm):
+    fine = steady_state(M, rpm, steps_per_period=32)
+    assert rms(fine.cycle[:, C["ddgamma5"]]) == pytest.approx(
+        rms(steady[rpm].cycle[:, C["ddgamma5"]]), rel=5e-3)
+
+
+def test_friction_regularization_does_not_matter(steady):
+    """The reference's tanh friction: halving and doubling v_s leaves the RMS within 0.5 %."""
+    ss = steady[160.0]
+    base = rms(_reference_cycle(ss, 160.0, 1e-3)[:, C["ddgamma5"]])
+    for v_s in (5e-4, 2e-3):
+        assert rms(_reference_cycle(ss, 160.0, v_s)[:, C["ddgamma5"]]) == pytest.approx(base, rel=5e-3)
+    # and the set-valued friction of the integrator is the v_s -> 0 limit of the same law
+    assert rms(ss.cycle[:, C["ddgamma5"]]) == pytest.approx(base, rel=5e-3)
+
+
+def _speed_swing(ss, rpm):
+    sp = ss.cycle[:, C["dalpha2"]] * 30 / np.pi
+    return 100 * (sp.min() / rpm - 1), 100 * (sp.max() / rpm - 1)
+
+
+def test_camshaft_speed_at_160_and_flywheel(steady):
+    lo, hi = _speed_swing(steady[160.0], 160.0)
+    assert lo == pytest.approx(-13.2, abs=0.5) and hi == pytest.approx(11.6, abs=0.5)  # MODEL.md
+    ss3 = steady_state(M.with_(J2=3 * M.J2), 160.0)
+    lo3, hi3 = _speed_swing(ss3, 160.0)
+    assert lo3 == pytest.approx(-3.4, abs=1.0) and hi3 == pytest.approx(2.7, abs=0.5)
+    assert (hi - lo) > 3 * (hi3 - lo3)  # the paper: +-18 % -> +-2.7 %
+
+
+def test_rocker_acceleration_peaks(steady):
+    assert np.abs(steady[160.0].cycle[:, C["ddgamma5"]]).max() == pytest.approx(2100, rel=0.05)
+    assert np.abs(steady[400.0].cycle[:, C["ddgamma5"]]).max() == pytest.approx(15500, rel=0.05)
+
+
+def test_cam_backlash_raises_peaks(steady):
+    ss = steady_state(M.with_(g3=0.002), 400.0)
+    assert np.abs(ss.cycle[:, C["ddgamma5"]]).max() > 1.5 * np.abs(
+        steady[400.0].cycle[:, C["ddgamma5"]]).max()
+
+
+def test_rigid_drive_oscillates_around_the_theoretical_curve(steady):
+    """Fig. 8: with the camshaft at exactly nominal speed, the low-passed acceleration is the cam's."""
+    rpm = 160.0
+    om = rpm * np.pi / 30
+    rigid = steady_state(M.with_(rigid_drive=True), rpm)
+    assert np.allclose(rigid.cycle[:, C["dalpha2"]], om)
+
+    def lowpass_error(ss):
+        rec = ss.cycle
+        fs = 1 / (rec[1, 0] - rec[0, 0])
+        a = rec[:, C["ddgamma5"]]
+        _, _, dtc = M.cam_law.evaluate(om * rec[:, 0])
+        theory = M.tau_b * dtc * om**2
+        sos = butter(4, 60.0, fs=fs, output="sos")
+        def lp(x):
+            return sosfiltfilt(sos, np.tile(x, 3))[x.size:2 * x.size]
+
+        return rms(lp(a) - lp(theory)) / rms(theory)
+
+    assert lowpass_error(rigid) < 0.05
+    assert lowpass_error(steady[rpm]) > 3 * lowpass_error(rigid)
+
+
+@pytest.mark.parametrize("rpm,repeats", [(100.0, False), (220.0, False), (425.0, True)])
+def test_rattling_speeds_of_model_md(rpm, repeats):
+    ss = steady_state(M, rpm)
+    assert ss.periodic == repeats
+    if not repeats:
+        assert ss.change > 0.04
