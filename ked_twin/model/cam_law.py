@@ -61,7 +61,7 @@ class SinePiecesLaw(NormalizedLaw):
         a = np.zeros_like(u)
         j = np.zeros_like(u)
         A = self.A
-        for (u0, u1, om, ph), (vs, ss) in zip(self.pieces, self._starts):
+        for (u0, u1, om, ph), (vs, ss) in zip(self.pieces, self._starts, strict=False):
             m = (u >= u0) & (u <= u1)
             tau = u[m] - u0
             if om == 0.0:

@@ -10,7 +10,8 @@ Hooks (all zero in the nominal machine):
 - torque on J5 depending on its angle: -UNB_T * sin(gamma5 + UNB_PH)
 - a Coulomb-type torque on J5 inside a camshaft-angle window: bound PL_T, [PL_FROM, PL_TO) rad
 - a transmission error on belt element TE_EL (1, 2 or 4): delta += TE_A * sin(TE_N * upstream angle)
-- the cam law: any change is made to the table (see cam_law.CamLaw.table)
+- the cam law: any change is made to the table nodes (cam_law.CamLaw.table), then
+  `cam_coefficients` turns them into the kernel's table
 """
 
 from __future__ import annotations
@@ -49,30 +50,38 @@ def pack(m: Machine, rpm: float) -> np.ndarray:
     return p
 
 
-@njit(cache=True, inline="always", error_model="numpy")
-def cam_eval(tab: np.ndarray, a2: float) -> tuple[float, float]:
-    """B(alpha2) and tau_c(alpha2) from the table by quintic Hermite interpolation."""
-    n = tab.shape[0]
+def cam_coefficients(nodes: np.ndarray) -> np.ndarray:
+    """Per-interval quintic Hermite coefficients (n, 6) from nodes (n, 3) of B, tau_c, dtau_c.
+
+    On interval i, B = sum_k c[i, k] * s^k with s in [0, 1): B, dB/dalpha and d2B/dalpha2 match
+    the nodes at both ends, so B is C2 and tau_c is exactly dB/dalpha2 of the interpolant.
+    """
+    n = nodes.shape[0]
     h = TWO_PI / n
-    x = (a2 - TWO_PI * math.floor(a2 / TWO_PI)) / h
+    f0, d0, c0 = nodes[:, 0], nodes[:, 1] * h, nodes[:, 2] * h * h
+    f1, d1, c1 = (np.roll(nodes[:, 0], -1), np.roll(nodes[:, 1], -1) * h,
+                  np.roll(nodes[:, 2], -1) * h * h)
+    return np.ascontiguousarray(np.column_stack([
+        f0, d0, 0.5 * c0,
+        -10 * f0 - 6 * d0 - 1.5 * c0 + 0.5 * c1 - 4 * d1 + 10 * f1,
+        15 * f0 + 8 * d0 + 1.5 * c0 - c1 + 7 * d1 - 15 * f1,
+        -6 * f0 - 3 * d0 - 0.5 * c0 + 0.5 * c1 - 3 * d1 + 6 * f1,
+    ]))
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def cam_eval(coef: np.ndarray, a2: float) -> tuple[float, float]:
+    """B(alpha2) and tau_c(alpha2) from the coefficient table (Horner: a short dependency chain)."""
+    n = coef.shape[0]
+    x = (a2 - TWO_PI * math.floor(a2 * (1.0 / TWO_PI))) * (n / TWO_PI)
     i = int(x)
     if i >= n:
         i = n - 1
     s = x - i
-    j = i + 1 if i + 1 < n else 0
-    f0, d0, c0 = tab[i, 0], tab[i, 1] * h, tab[i, 2] * h * h
-    f1, d1, c1 = tab[j, 0], tab[j, 1] * h, tab[j, 2] * h * h
-    s2 = s * s
-    s3 = s2 * s
-    s4 = s3 * s
-    s5 = s4 * s
-    B = ((1 - 10 * s3 + 15 * s4 - 6 * s5) * f0 + (s - 6 * s3 + 8 * s4 - 3 * s5) * d0
-         + (0.5 * s2 - 1.5 * s3 + 1.5 * s4 - 0.5 * s5) * c0 + (0.5 * s3 - s4 + 0.5 * s5) * c1
-         + (-4 * s3 + 7 * s4 - 3 * s5) * d1 + (10 * s3 - 15 * s4 + 6 * s5) * f1)
-    dB = ((-30 * s2 + 60 * s3 - 30 * s4) * (f0 - f1) + (1 - 18 * s2 + 32 * s3 - 15 * s4) * d0
-          + (s - 4.5 * s2 + 6 * s3 - 2.5 * s4) * c0 + (1.5 * s2 - 4 * s3 + 2.5 * s4) * c1
-          + (-12 * s2 + 28 * s3 - 15 * s4) * d1)
-    return B, dB / h
+    c = coef[i]
+    B = c[0] + s * (c[1] + s * (c[2] + s * (c[3] + s * (c[4] + s * c[5]))))
+    dB = c[1] + s * (2 * c[2] + s * (3 * c[3] + s * (4 * c[4] + s * 5 * c[5])))
+    return B, dB * (n / TWO_PI)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -114,42 +123,36 @@ def in_window(p: np.ndarray, a2: float) -> bool:
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def smooth_forces(p: np.ndarray, tab: np.ndarray, t: float, q: np.ndarray, v: np.ndarray,
-                  F: np.ndarray) -> tuple[bool, bool, bool, float, float, float, float]:
-    """Elastic, viscous and position-dependent torques on each inertia, written into F (N m).
+def smooth_forces(p, tab, t, a1, a2, b3, g4, g5, v1, v2, v3, v4, v5):
+    """Elastic, viscous and position-dependent torques on each inertia (N m), from scalars.
 
     Friction is left out: the caller resolves it (set-valued in the integrator, regularized in
-    the reference). Returns (gap1, gap2, gap4, dalpha0, T3, T4, T5); gap_i says element i is
-    traversing its backlash, where its traverse friction acts.
+    the reference). Returns (F1..F5, gap1, gap2, gap4, dalpha0, T3, T4, T5); gap_i says element
+    i is traversing its backlash, where its traverse friction acts. With the rigid drive,
+    alpha1 = alpha2 = alpha0 whatever is passed.
     """
     a0, da0, _ = input_motion(p, t)
     q_ = p[Q]
     if p[RIGID] != 0.0:
         a1 = a2 = a0
         v1 = v2 = da0
-    else:
-        a1, a2, v1, v2 = q[0], q[1], v[0], v[1]
     e, de = _te(p, 1, a0, da0)
     T1, gap1 = backlash_torque(a0 - a1 + e, da0 - v1 + de, p[K1], q_ * p[K1], p[G1])
     e, de = _te(p, 2, a1, v1)
     T2, gap2 = backlash_torque(a1 - a2 + e, v1 - v2 + de, p[K2], q_ * p[K2], p[G2])
     B, tc = cam_eval(tab, a2)
-    T3 = cam_torque(B - q[2], tc * v2 - v[2], p[K3L], p[K3H], q_, p[G3])
+    T3 = cam_torque(B - b3, tc * v2 - v3, p[K3L], p[K3H], q_, p[G3])
     tb = p[TAUB]
-    e, de = _te(p, 4, q[2], v[2])
-    T4, gap4 = backlash_torque(tb * q[2] - q[3] + e, tb * v[2] - v[3] + de, p[K4], q_ * p[K4],
-                               p[G4])
-    T5 = p[K5] * (q[3] - q[4]) + q_ * p[K5] * (v[3] - v[4])
-    F[0] = T1 - T2
-    F[1] = T2 - tc * T3
-    F[2] = T3 - tb * T4
-    F[3] = T4 - T5
-    F[4] = T5 - p[UNB_T] * math.sin(q[4] + p[UNB_PH]) if p[UNB_T] != 0.0 else T5
-    return gap1, gap2, gap4, da0, T3, T4, T5
+    e, de = _te(p, 4, b3, v3)
+    T4, gap4 = backlash_torque(tb * b3 - g4 + e, tb * v3 - v4 + de, p[K4], q_ * p[K4], p[G4])
+    T5 = p[K5] * (g4 - g5) + q_ * p[K5] * (v4 - v5)
+    F5 = T5 - p[UNB_T] * math.sin(g5 + p[UNB_PH]) if p[UNB_T] != 0.0 else T5
+    return (T1 - T2, T2 - tc * T3, T3 - tb * T4, T4 - T5, F5, gap1, gap2, gap4, da0, T3, T4, T5)
 
 
 @njit(cache=True, error_model="numpy")
-def rhs_regularized(t: float, y: np.ndarray, p: np.ndarray, tab: np.ndarray, v_s: float) -> np.ndarray:
+def rhs_regularized(t: float, y: np.ndarray, p: np.ndarray, tab: np.ndarray,
+                    v_s: float) -> np.ndarray:
     """dy/dt of y = [q, v] with every friction as Mf * tanh(v / v_s): the reference path's law."""
     q = y[:5]
     v = y[5:].copy()
@@ -157,7 +160,8 @@ def rhs_regularized(t: float, y: np.ndarray, p: np.ndarray, tab: np.ndarray, v_s
     a0, da0, dda0 = input_motion(p, t)
     if p[RIGID] != 0.0:
         v[0] = v[1] = da0
-    gap1, gap2, gap4, da0, _, _, _ = smooth_forces(p, tab, t, q, v, F)
+    F[0], F[1], F[2], F[3], F[4], gap1, gap2, gap4, da0, _, _, _ = smooth_forces(
+        p, tab, t, q[0], q[1], q[2], q[3], q[4], v[0], v[1], v[2], v[3], v[4])
     F[0] -= p[MF1] * smooth_sign(v[0], v_s)
     F[1] -= p[MF2] * smooth_sign(v[1], v_s)
     F[2] -= p[MF3] * smooth_sign(v[2], v_s)

@@ -15,7 +15,8 @@ from numba import njit
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def backlash_torque(delta: float, ddelta: float, k: float, c: float, g: float) -> tuple[float, bool]:
+def backlash_torque(delta: float, ddelta: float, k: float, c: float,
+                    g: float) -> tuple[float, bool]:
     """(T, in_gap) of a spring-damper with a dead zone of total width g (rad).
 
     g = 0 gives the plain spring-damper, which pulls as well as pushes. With g > 0 a contact can
@@ -36,7 +37,7 @@ def backlash_torque(delta: float, ddelta: float, k: float, c: float, g: float) -
 @njit(cache=True, inline="always", error_model="numpy")
 def cam_torque(delta3: float, ddelta3: float, k3_low: float, k3_high: float, q: float,
                g3: float) -> float:
-    """T3 of the cam element: k3_high when delta3 >= 0, k3_low when < 0; backlash g3, no friction."""
+    """T3 of the cam element: k3_high when delta3 >= 0, else k3_low; backlash g3, no friction."""
     k = k3_high if delta3 >= 0.0 else k3_low
     t, _ = backlash_torque(delta3, ddelta3, k, q * k, g3)
     return t

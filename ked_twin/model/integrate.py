@@ -19,13 +19,13 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from . import dynamics as d
 from .dynamics import cam_eval, in_window, input_motion, smooth_forces
 from .machine import Machine
 
-STEPS_PER_PERIOD = 16  # steps per period of the highest natural frequency (see README)
+STEPS_PER_PERIOD = 10  # steps per period of the highest natural frequency (see README)
 TWO_PI = 2.0 * math.pi
 
 # Columns of a recorded trajectory.
@@ -71,76 +71,136 @@ def _solve_contacts(c, nc, v, Jinv):
                 a = abs(dp) / bnd
                 if a > dmax:
                     dmax = a
-        if dmax < 1e-12:
+        if dmax < 1e-10:
             break
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _coulomb(v, b):
+    """Coulomb friction on one inertia in closed form: v after a friction velocity change b."""
+    if v > b:
+        return v - b
+    if v < -b:
+        return v + b
+    return 0.0
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _coupled_friction(p, dt, da0, gap1, gap2, gap4, window, rigid, v, J, Jinv, vs, contacts):
+    """Friction contacts coupling inertias (traverse friction in a backlash, process load).
+
+    vs holds the velocities before any friction; they are resolved together with the Coulomb
+    friction of the inertias, by projected Gauss-Seidel, into v.
+    """
+    nc = 0
+    first = 2 if rigid else 0
+    if not rigid:
+        if gap1 and p[d.MFB1] > 0.0:
+            nc = _add_contact(contacts, nc, 0, -1.0, -1, 0.0, da0, p[d.MFB1] * dt, 0.0, Jinv)
+        if gap2 and p[d.MFB2] > 0.0:
+            nc = _add_contact(contacts, nc, 0, 1.0, 1, -1.0, 0.0, p[d.MFB2] * dt, 0.0, Jinv)
+    if gap4 and p[d.MFB4] > 0.0:
+        nc = _add_contact(contacts, nc, 2, p[d.TAUB], 3, -1.0, 0.0, p[d.MFB4] * dt, 0.0, Jinv)
+    if window:
+        nc = _add_contact(contacts, nc, 4, 1.0, -1, 0.0, 0.0, p[d.PL_T] * dt, 0.0, Jinv)
+    if nc == 0:
+        return False
+    mfs = (p[d.MF1], p[d.MF2], p[d.MF3], p[d.MF4])
+    for i in range(first, 4):
+        if mfs[i] > 0.0:
+            # warm start from the closed-form Coulomb impulse already in v
+            nc = _add_contact(contacts, nc, i, 1.0, -1, 0.0, 0.0, mfs[i] * dt,
+                              (v[i] - vs[i]) * J[i], Jinv)
+    _solve_contacts(contacts, nc, v, Jinv)
+    return True
 
 
 @njit(cache=True, error_model="numpy")
 def _run(p, tab, q, v, t0, dt, n_steps, stride, out):
-    """Advance (q, v) in place by n_steps from t0; record every stride-th state into out."""
-    J = np.empty(5)
-    J[0], J[1], J[2], J[3], J[4] = p[d.J1], p[d.J2], p[d.J3], p[d.J4], p[d.J5]
+    """Advance (q, v) in place by n_steps from t0; record every stride-th state into out.
+
+    The state lives in scalars inside the loop so that it stays in registers.
+    """
+    J = np.array([p[d.J1], p[d.J2], p[d.J3], p[d.J4], p[d.J5]])
     Jinv = 1.0 / J
-    F = np.empty(5)
     rigid = p[d.RIGID] != 0.0
-    first = 2 if rigid else 0
-    tb = p[d.TAUB]
-    mf = np.empty(4)
-    mf[0], mf[1], mf[2], mf[3] = p[d.MF1], p[d.MF2], p[d.MF3], p[d.MF4]
-    cimp = np.zeros(4)
+    has_window = p[d.PL_T] != 0.0
+    b1, b2, b3f, b4 = (p[d.MF1] * dt / J[0], p[d.MF2] * dt / J[1], p[d.MF3] * dt / J[2],
+                       p[d.MF4] * dt / J[3])
     contacts = np.empty((8, 8))
+    vv = np.empty(5)
+    vs = np.empty(5)
+    x1, x2, x3, x4, x5 = q[0], q[1], q[2], q[3], q[4]
+    u1, u2, u3, u4, u5 = v[0], v[1], v[2], v[3], v[4]
+    c1 = c2 = c3 = c4 = c5 = 0.0  # last step's acceleration: v at t_n = v(t_n-1/2) + dt/2 * acc
+    hdt = 0.5 * dt
     k = 0
     for n in range(n_steps):
         t = t0 + n * dt
         if rigid:
             a0, da0, _ = input_motion(p, t)
-            q[0] = q[1] = a0
-            v[0] = v[1] = da0
-        gap1, gap2, gap4, da0, T3, T4, T5 = smooth_forces(p, tab, t, q, v, F)
-        v5_old = v[4]
-        for i in range(first, 5):
-            v[i] += dt * F[i] * Jinv[i]
-        # Coulomb friction on one inertia, in closed form: it stops it within the step or slides
-        for i in range(first, 4):
-            b = mf[i] * dt * Jinv[i]
-            if v[i] > b:
-                v[i] -= b
-                cimp[i] = -mf[i] * dt
-            elif v[i] < -b:
-                v[i] += b
-                cimp[i] = mf[i] * dt
-            else:
-                cimp[i] = -v[i] * J[i]
-                v[i] = 0.0
-        # friction contacts that couple inertias: traverse friction in a backlash, process load
-        nc = 0
+            x1 = x2 = a0
+            u1 = u2 = da0
+        F1, F2, F3, F4, F5, gap1, gap2, gap4, da0, T3, T4, _T5 = smooth_forces(
+            p, tab, t, x1, x2, x3, x4, x5,
+            u1 + hdt * c1, u2 + hdt * c2, u3 + hdt * c3, u4 + hdt * c4, u5 + hdt * c5)
+        o1, o2, o3, o4, o5 = u1, u2, u3, u4, u5
         if not rigid:
-            if gap1 and p[d.MFB1] > 0.0:
-                nc = _add_contact(contacts, nc, 0, -1.0, -1, 0.0, da0, p[d.MFB1] * dt, 0.0, Jinv)
-            if gap2 and p[d.MFB2] > 0.0:
-                nc = _add_contact(contacts, nc, 0, 1.0, 1, -1.0, 0.0, p[d.MFB2] * dt, 0.0, Jinv)
-        if gap4 and p[d.MFB4] > 0.0:
-            nc = _add_contact(contacts, nc, 2, tb, 3, -1.0, 0.0, p[d.MFB4] * dt, 0.0, Jinv)
-        if p[d.PL_T] != 0.0 and in_window(p, q[1]):
-            nc = _add_contact(contacts, nc, 4, 1.0, -1, 0.0, 0.0, p[d.PL_T] * dt, 0.0, Jinv)
-        if nc > 0:
-            for i in range(first, 4):
-                if mf[i] > 0.0:
-                    nc = _add_contact(contacts, nc, i, 1.0, -1, 0.0, 0.0, mf[i] * dt, cimp[i], Jinv)
-            _solve_contacts(contacts, nc, v, Jinv)
+            w1 = u1 + dt * F1 * Jinv[0]
+            w2 = u2 + dt * F2 * Jinv[1]
+        else:
+            w1, w2 = u1, u2
+        w3 = u3 + dt * F3 * Jinv[2]
+        w4 = u4 + dt * F4 * Jinv[3]
+        w5 = u5 + dt * F5 * Jinv[4]
+        if not rigid:
+            u1 = _coulomb(w1, b1)
+            u2 = _coulomb(w2, b2)
+        u3 = _coulomb(w3, b3f)
+        u4 = _coulomb(w4, b4)
+        u5 = w5
+        window = has_window and in_window(p, x2)
+        if gap1 or gap2 or gap4 or window:
+            vs[0], vs[1], vs[2], vs[3], vs[4] = w1, w2, w3, w4, w5
+            vv[0], vv[1], vv[2], vv[3], vv[4] = u1, u2, u3, u4, u5
+            if _coupled_friction(p, dt, da0, gap1, gap2, gap4, window, rigid, vv, J, Jinv, vs,
+                                 contacts):
+                u1, u2, u3, u4, u5 = vv[0], vv[1], vv[2], vv[3], vv[4]
         if stride > 0 and n % stride == 0 and k < out.shape[0]:
             out[k, 0] = t
-            for i in range(5):
-                out[k, 1 + i] = q[i]
-                out[k, 6 + i] = v[i]
-            out[k, 10] = v5_old
-            out[k, 11] = (v[4] - v5_old) / dt
+            out[k, 1], out[k, 2], out[k, 3], out[k, 4], out[k, 5] = x1, x2, x3, x4, x5
+            out[k, 6], out[k, 7], out[k, 8], out[k, 9], out[k, 10] = u1, u2, u3, u4, o5
+            out[k, 11] = (u5 - o5) / dt
             out[k, 12] = T3
             out[k, 13] = T4
             k += 1
-        for i in range(5):
-            q[i] += dt * v[i]
+        c1, c2, c3, c4, c5 = ((u1 - o1) / dt, (u2 - o2) / dt, (u3 - o3) / dt, (u4 - o4) / dt,
+                              (u5 - o5) / dt)
+        x1 += dt * u1
+        x2 += dt * u2
+        x3 += dt * u3
+        x4 += dt * u4
+        x5 += dt * u5
+    q[0], q[1], q[2], q[3], q[4] = x1, x2, x3, x4, x5
+    v[0], v[1], v[2], v[3], v[4] = u1, u2, u3, u4, u5
     return k
+
+
+@njit(cache=True, error_model="numpy", parallel=True)
+def _run_batch(P, tab, X, t0, dt, n_steps):
+    """Advance states X (m, 10) by n_steps, each with its own parameters P (m, NP), in parallel.
+
+    The shooting Jacobian (ten perturbed cycles) and parameter sweeps use it.
+    """
+    m = X.shape[0]
+    out = np.empty((0, NCOL))
+    for j in prange(m):
+        q = X[j, :5].copy()
+        v = X[j, 5:].copy()
+        _run(P[j], tab, q, v, t0, dt, n_steps, 0, out)
+        X[j, :5] = q
+        X[j, 5:] = v
+    return X
 
 
 @njit(cache=True, error_model="numpy")
@@ -208,10 +268,11 @@ def make_sim(m: Machine, rpm: float, p: np.ndarray | None = None, tab: np.ndarra
              steps_per_period: float = STEPS_PER_PERIOD, multiple_of: int = 1) -> Sim:
     """A Sim of machine m at rpm, started from the rigid kinematic state at t = 0.
 
-    p and tab default to the nominal packing of m; effects pass modified ones.
+    p and tab (cam table nodes, CamLaw.table) default to the nominal ones of m; effects pass
+    modified ones.
     """
     p = d.pack(m, rpm) if p is None else p
-    tab = m.cam_law.table() if tab is None else tab
+    tab = d.cam_coefficients(m.cam_law.table() if tab is None else tab)
     n = steps_per_cycle(m, rpm, steps_per_period, multiple_of)
     dt = (60.0 / rpm) / n
     q, v = _kinematic_state(p, tab, 0.0)
@@ -302,11 +363,9 @@ def steady_state(m: Machine, rpm: float, p: np.ndarray | None = None,
         if best < newton_tol:
             break
         r = x_next - x
-        Jm = np.empty((10, 10))
-        for j in range(10):
-            xp = x.copy()
-            xp[j] += scale[j]
-            Jm[:, j] = (_cycle_map(sim, xp, n) - shift - xp - r) / scale[j]
+        Xp = x[None, :] + np.diag(scale)
+        mapped = _run_batch(np.tile(sim.p, (10, 1)), sim.tab, Xp.copy(), 0.0, sim.dt, n)
+        Jm = ((mapped - shift - Xp) - r[None, :]).T / scale[None, :]
         mult = np.linalg.eigvals(Jm + np.eye(10))
         dx = np.linalg.lstsq(Jm, -r, rcond=1e-10)[0]
         # the map is only piecewise smooth (stick-slip, backlash): damp the step until it helps
@@ -322,7 +381,7 @@ def steady_state(m: Machine, rpm: float, p: np.ndarray | None = None,
     x0 = x.copy()
     sim.set_state(x, 0.0)
     cycles = []
-    for _ in range(check_cycles):
+    for _ in range(max(check_cycles, 2)):
         rec = sim.run(n, 1)
         cycles.append(rec)
         sim.set_state(sim.state() - shift, 0.0)

@@ -141,7 +141,8 @@ def parse_cam_law(raw: Any) -> CamLaw:
             lift0, lift1 = _num(s, "lift_from", where), _num(s, "lift_to", where)
         segs.append(Segment(typ, a, b, lift0, lift1))
     if abs(segs[0].from_deg) > 1e-9:
-        raise ConfigError(f"cam_law[0].from_deg: the segments must start at 0 deg, got {segs[0].from_deg}")
+        raise ConfigError(f"cam_law[0].from_deg: the segments must start at 0 deg, "
+                          f"got {segs[0].from_deg}")
     if abs(segs[-1].to_deg - 360.0) > 1e-9:
         raise ConfigError(f"cam_law[{len(segs) - 1}].to_deg: the segments must end at 360 deg, "
                           f"got {segs[-1].to_deg}")

@@ -43,4 +43,4 @@ def run_reference(sim: Sim, t_end: float, t_eval: np.ndarray | None = None, v_s:
     return out
 
 
-__all__ = ["run_reference", "V_S", "COLS"]
+__all__ = ["COLS", "V_S", "run_reference"]

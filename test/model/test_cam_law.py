@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ked_twin.model.cam_law import LAWS, CamLaw, Segment
-from ked_twin.model.dynamics import cam_eval
+from ked_twin.model.dynamics import cam_coefficients, cam_eval
 from ked_twin.model.machine import nominal
 
 U = np.linspace(0.0, 1.0, 200001)
@@ -25,7 +25,7 @@ TEXTBOOK = [
 
 @pytest.mark.parametrize("name,cv,ca", TEXTBOOK)
 def test_peak_coefficients(name, cv, ca):
-    s, v, a, _ = LAWS[name].eval(U)
+    _s, v, a, _ = LAWS[name].eval(U)
     assert v.max() == pytest.approx(cv, rel=2e-3)
     assert np.abs(a).max() == pytest.approx(ca, rel=2e-3)
 
@@ -49,7 +49,7 @@ def test_derivatives_are_consistent(name):
 def test_nominal_law_continuous_and_periodic():
     law = nominal().cam_law
     a2 = np.linspace(0, 2 * math.pi, 72001)
-    B, tc, dtc = law.evaluate(a2)
+    B, tc, _dtc = law.evaluate(a2)
     assert B[0] == pytest.approx(B[-1])
     # continuity across every joint: no jump in B or tau_c bigger than one grid step allows
     assert np.abs(np.diff(B)).max() < 1e-3
@@ -62,10 +62,10 @@ def test_nominal_law_continuous_and_periodic():
 @given(st.floats(-20.0, 20.0, allow_nan=False))
 def test_table_interpolation_matches_analytic(a2):
     law = nominal().cam_law
-    tab = law.table()
+    tab = cam_coefficients(law.table())
     B, tc = cam_eval(tab, a2)
     Be, tce, _ = law.evaluate(np.array([a2]))
-    assert B == pytest.approx(Be[0], abs=1e-9)
+    assert pytest.approx(Be[0], abs=1e-9) == B
     assert tc == pytest.approx(tce[0], abs=1e-6)
 
 
@@ -75,6 +75,6 @@ def test_segment_scaling(name, width, lift):
     """A segment of width beta (deg) and lift h peaks at tau_c = Cv * h / beta."""
     law = CamLaw((Segment(name, 0.0, width, 0.0, lift), Segment(name, width, 360.0, lift, 0.0)))
     _, tc, _ = law.evaluate(np.radians(np.linspace(0, width, 5001, endpoint=False)))
-    s, v, _, _ = LAWS[name].eval(U)
+    _s, v, _, _ = LAWS[name].eval(U)
     assert np.abs(tc).max() == pytest.approx(v.max() * abs(lift) / math.radians(width),
                                              rel=2e-3, abs=1e-12)

@@ -14,7 +14,7 @@ def test_table1_within_3_percent():
     m = nominal()
     lo, _ = natural_frequencies(m, "low")
     hi, _ = natural_frequencies(m, "high")
-    for f, a, b in zip(np.minimum(lo, hi), PAPER_LOW, PAPER_HIGH):
+    for f, a, b in zip(np.minimum(lo, hi), PAPER_LOW, PAPER_HIGH, strict=False):
         assert a * 0.97 <= f <= b * 1.03
     assert lo[2] == pytest.approx(131.7, rel=0.03) and hi[2] == pytest.approx(163.7, rel=0.03)
     assert lo[3] == pytest.approx(367.5, rel=0.03) and hi[3] == pytest.approx(422.5, rel=0.03)

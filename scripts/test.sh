@@ -1,0 +1,8 @@
+#!/usr/bin/env bash
+# Set up (idempotent) and run the whole test suite: lint, pure core, ROS, colcon build.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+source scripts/env.sh
+scripts/setup.sh
+.venv/bin/ruff check ked_twin test bench scripts launch
+.venv/bin/python -m pytest -q "$@"
