@@ -6,7 +6,8 @@ below) and the cam law into a table; the compiled kernels only read those, so an
 changes numbers in `p` or in the table, never the integrator.
 
 Hooks (all zero in the nominal machine):
-- input: alpha0 = Omega*t + RIP_A * sin(RIP_N * Omega*t + RIP_PH)
+- input: alpha0 = base + RIP_A * sin(RIP_N * base + RIP_PH), base = A0 + Omega*t + OMEGA_DOT*t^2/2
+  (A0 and OMEGA_DOT let a running twin continue its drive phase across chunks and ramp speed)
 - torque on J5 depending on its angle: -UNB_T * sin(gamma5 + UNB_PH)
 - a Coulomb-type torque on J5 inside a camshaft-angle window: bound PL_T, [PL_FROM, PL_TO) rad
 - a transmission error on belt element TE_EL (1, 2 or 4): delta += TE_A * sin(TE_N * upstream angle)
@@ -28,7 +29,7 @@ TWO_PI = 2.0 * math.pi
 
 (J1, J2, J3, J4, J5, K1, K2, K3L, K3H, K4, K5, Q, TAUB, G1, G2, G3, G4, MFB1, MFB2, MFB4,
  MF1, MF2, MF3, MF4, OMEGA, RIGID, RIP_A, RIP_N, RIP_PH, UNB_T, UNB_PH, PL_T, PL_FROM, PL_TO,
- TE_A, TE_N, TE_EL, NP) = range(38)
+ TE_A, TE_N, TE_EL, A0, OMEGA_DOT, NP) = range(40)
 
 
 def rpm_to_omega(rpm: float) -> float:
@@ -87,18 +88,17 @@ def cam_eval(coef: np.ndarray, a2: float) -> tuple[float, float]:
 @njit(cache=True, inline="always", error_model="numpy")
 def input_motion(p: np.ndarray, t: float) -> tuple[float, float, float]:
     """alpha0, dalpha0, ddalpha0 of the drive at time t (s)."""
-    om = p[OMEGA]
-    a0 = om * t
-    da0 = om
-    dda0 = 0.0
+    acc = p[OMEGA_DOT]
+    base = p[A0] + (p[OMEGA] + 0.5 * acc * t) * t
+    dbase = p[OMEGA] + acc * t
     amp = p[RIP_A]
-    if amp != 0.0:
-        n = p[RIP_N]
-        ph = n * om * t + p[RIP_PH]
-        a0 += amp * math.sin(ph)
-        da0 += amp * n * om * math.cos(ph)
-        dda0 -= amp * (n * om) ** 2 * math.sin(ph)
-    return a0, da0, dda0
+    if amp == 0.0:
+        return base, dbase, acc
+    n = p[RIP_N]
+    ph = n * base + p[RIP_PH]
+    s, c = math.sin(ph), math.cos(ph)
+    return (base + amp * s, dbase * (1.0 + amp * n * c),
+            acc * (1.0 + amp * n * c) - amp * n * n * dbase * dbase * s)
 
 
 @njit(cache=True, inline="always", error_model="numpy")

@@ -115,11 +115,12 @@ def _coupled_friction(p, dt, da0, gap1, gap2, gap4, window, rigid, v, J, Jinv, v
     return True
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", nogil=True)
 def _run(p, tab, q, v, t0, dt, n_steps, stride, out):
     """Advance (q, v) in place by n_steps from t0; record every stride-th state into out.
 
-    The state lives in scalars inside the loop so that it stays in registers.
+    The state lives in scalars inside the loop so that it stays in registers. It releases the
+    GIL, so a node's executor keeps serving messages while a twin is computed in another thread.
     """
     J = np.array([p[d.J1], p[d.J2], p[d.J3], p[d.J4], p[d.J5]])
     Jinv = 1.0 / J
@@ -186,7 +187,7 @@ def _run(p, tab, q, v, t0, dt, n_steps, stride, out):
     return k
 
 
-@njit(cache=True, error_model="numpy", parallel=True)
+@njit(cache=True, error_model="numpy", parallel=True, nogil=True)
 def _run_batch(P, tab, X, t0, dt, n_steps):
     """Advance states X (m, 10) by n_steps, each with its own parameters P (m, NP), in parallel.
 

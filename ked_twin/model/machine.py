@@ -7,6 +7,7 @@ parses it once and every error names the field it is about.
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -15,7 +16,18 @@ import yaml
 
 from .cam_law import SEGMENT_TYPES, CamLaw, Segment
 
-DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "config" / "machine.yaml"
+
+def _default_config() -> Path:
+    """config/machine.yaml of the source tree, else share/ked_twin/config of an install."""
+    here = Path(__file__).resolve()
+    found = [here.parents[2] / "config" / "machine.yaml"]
+    if len(here.parents) > 5:  # <prefix>/lib/pythonX.Y/site-packages/ked_twin/model/
+        found.append(here.parents[5] / "share" / "ked_twin" / "config" / "machine.yaml")
+    found.append(Path(sys.prefix) / "share" / "ked_twin" / "config" / "machine.yaml")
+    return next((f for f in found if f.is_file()), found[0])
+
+
+DEFAULT_CONFIG = _default_config()
 
 
 class ConfigError(ValueError):

@@ -1,0 +1,115 @@
+"""Measured cycle against the twin at the measured speed and phase.
+
+The tachometer marks alpha2 = 0 mod 2*pi; the twin's steady cycle is rotated to start at the
+same camshaft angle and stretched to the measured cycle's duration, so the comparison sees the
+model's error, not a phase or speed offset. Accelerations in rad/s^2 (a_t / R_a).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..model.integrate import C, steady_state
+from ..model.machine import Machine
+
+TWO_PI = 2.0 * math.pi
+
+
+@dataclass(frozen=True)
+class TwinCycle:
+    """The twin's steady cycle from the tachometer instant: tau in [0, period) s."""
+
+    rpm: float
+    tau: np.ndarray
+    ddgamma5: np.ndarray
+    periodic: bool
+    change: float
+
+    @property
+    def period(self) -> float:
+        return 60.0 / self.rpm
+
+    def at(self, tau: np.ndarray) -> np.ndarray:
+        """Rocker acceleration at times tau from the cycle start (periodic)."""
+        return np.interp(np.mod(tau, self.period), self.tau, self.ddgamma5, period=self.period)
+
+
+def align_to_tacho(rec: np.ndarray, rpm: float) -> tuple[np.ndarray, np.ndarray]:
+    """Rotate a recorded cycle (rows of integrate.COLS, from t = 0) to start at alpha2 = 0."""
+    T = 60.0 / rpm
+    t = rec[:, C["t"]] - rec[0, C["t"]]
+    a2 = rec[:, C["alpha2"]]
+    k = math.ceil(a2[0] / TWO_PI)
+    target = k * TWO_PI
+    t_c = float(np.interp(target, a2, t)) if a2[-1] >= target else 0.0
+    tau = np.mod(t - t_c, T)
+    order = np.argsort(tau)
+    return tau[order], rec[order, C["ddgamma5"]]
+
+
+def twin_cycle(m: Machine, rpm: float, p: np.ndarray | None = None,
+               tab: np.ndarray | None = None) -> TwinCycle:
+    """Steady state of machine m at rpm (shooting), as a TwinCycle aligned to the tachometer."""
+    ss = steady_state(m, rpm, p=p, tab=tab)
+    tau, acc = align_to_tacho(ss.cycle, rpm)
+    return TwinCycle(rpm=rpm, tau=tau, ddgamma5=acc, periodic=ss.periodic, change=ss.change)
+
+
+class TwinCache:
+    """Twin cycles by speed, rounded to `resolution_rpm`: a recording's cycles share a few."""
+
+    def __init__(self, m: Machine, resolution_rpm: float = 0.05, maxsize: int = 64):
+        self.m = m
+        self.res = resolution_rpm
+        self.maxsize = maxsize
+        self._cache: dict[float, TwinCycle] = {}
+
+    def __call__(self, rpm: float) -> TwinCycle:
+        key = round(round(rpm / self.res) * self.res, 6)
+        tc = self._cache.get(key)
+        if tc is None:
+            if len(self._cache) >= self.maxsize:
+                self._cache.pop(next(iter(self._cache)))
+            tc = self._cache[key] = twin_cycle(self.m, key)
+        return tc
+
+
+@dataclass(frozen=True)
+class CycleComparison:
+    """One measured cycle against the twin: errors in rad/s^2."""
+
+    t_start: float
+    rpm: float
+    nrmse: float
+    rms_error: float
+    peak_error: float
+    measured: np.ndarray   # rad/s^2 on n uniform instants of the cycle
+    twin: np.ndarray
+    residual: np.ndarray   # measured - twin
+
+
+def compare_cycle(t: np.ndarray, ddgamma5: np.ndarray, t0: float, t1: float, twin: TwinCycle,
+                  n: int = 720) -> CycleComparison:
+    """Compare the measured rocker acceleration between pulses t0 and t1 with the twin."""
+    Tm = t1 - t0
+    frac = np.arange(n) / n
+    meas = np.interp(t0 + frac * Tm, t, ddgamma5)
+    tw = twin.at(frac * twin.period)
+    res = meas - tw
+    rms_m = float(np.sqrt(np.mean(meas**2)))
+    rms_e = float(np.sqrt(np.mean(res**2)))
+    return CycleComparison(t_start=t0, rpm=60.0 / Tm, nrmse=rms_e / max(rms_m, 1e-12),
+                           rms_error=rms_e, peak_error=float(np.max(np.abs(res))),
+                           measured=meas, twin=tw, residual=res)
+
+
+def complete_cycles(t: np.ndarray, tacho: np.ndarray) -> list[tuple[float, float]]:
+    """(t0, t1) of every pulse pair whose cycle the samples cover entirely."""
+    if t.size == 0:
+        return []
+    return [(float(a), float(b)) for a, b in itertools.pairwise(tacho)
+            if a >= t[0] and b <= t[-1]]

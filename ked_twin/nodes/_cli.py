@@ -1,0 +1,42 @@
+"""The one main() every node shares: --help, rclpy init, spin, clean shutdown (as ros2/demos)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.utilities import remove_ros_args
+
+
+def run_node(make: Callable[[argparse.Namespace], Node], parser: argparse.ArgumentParser,
+             args: list[str] | None = None) -> int:
+    """Parse the non-ROS arguments, then spin the node make() returns until shutdown."""
+    argv = sys.argv if args is None else args
+    ns = parser.parse_args(remove_ros_args(argv)[1:])
+    rclpy.init(args=argv)
+    node = None
+    code = 0
+    try:
+        node = make(ns)
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except SystemExit as e:
+        code = int(e.code or 0)
+    finally:
+        if node is not None:
+            code = getattr(node, "exit_code", code)
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+def parser_for(prog: str, description: str) -> argparse.ArgumentParser:
+    return argparse.ArgumentParser(
+        prog=prog, description=description,
+        epilog="ROS arguments go after --ros-args (e.g. -p name:=value, -r from:=to, "
+               "--params-file FILE).")

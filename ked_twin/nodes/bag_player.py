@@ -1,0 +1,186 @@
+"""ked_player: replays a rosbag2 directory (mcap or sqlite3) onto its topics, on recorded timing.
+
+The recorded CDR bytes are published as they are (no deserialize round trip). Options: --rate,
+--loop, --start-offset, --topics, --remap FROM:=TO, --clock (publish /clock from the recording),
+--wait-for-subscribers S.
+A publishing thread keeps the timing; the executor only serves ROS.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+import threading
+import time
+from pathlib import Path
+
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from rosgraph_msgs.msg import Clock
+
+from . import messages as msgs
+from ._cli import parser_for, run_node
+
+
+class BagError(RuntimeError):
+    """A bag the player cannot replay; one line."""
+
+
+def message_class(msgtype: str):
+    """'sensor_msgs/msg/Imu' -> the rclpy message class."""
+    try:
+        pkg, kind, name = msgtype.split("/")
+        return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+    except (ValueError, ImportError, AttributeError):
+        raise BagError(f"message type {msgtype!r} is not available here") from None
+
+
+def open_bag(path: Path, topics: list[str] | None):
+    """(reader, connections to play) of a rosbag2 directory; BagError if unusable."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    if not path.exists():
+        raise BagError(f"{path}: no such bag")
+    try:
+        reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY))
+        reader.open()
+    except Exception as e:
+        first = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise BagError(f"{path}: cannot read bag ({first})") from None
+    conns = [c for c in reader.connections if not topics or c.topic in topics]
+    if not conns:
+        reader.close()
+        raise BagError(f"{path}: none of the topics {topics} is in the bag")
+    return reader, conns
+
+
+class PlayerNode(Node):
+    def __init__(self, bag: str, rate: float = 1.0, loop: bool = False,
+                 start_offset: float = 0.0, topics: list[str] | None = None,
+                 remap: dict[str, str] | None = None, clock: bool = False,
+                 exit_when_done: bool = True, wait_for_subscribers: float = 0.0):
+        super().__init__("ked_player")
+        if not rate > 0:
+            raise BagError(f"--rate must be > 0, got {rate}")
+        self.path = Path(bag)
+        self.rate, self.loop, self.offset = rate, loop, start_offset
+        self.topics = topics
+        self.remap = remap or {}
+        reader, conns = open_bag(self.path, topics)
+        reader.close()
+        qos = QoSProfile(depth=1000)
+        self.pubs = {c.id: self.create_publisher(message_class(c.msgtype),
+                                                 self.remap.get(c.topic, c.topic), qos)
+                     for c in conns}
+        self.clock_pub = self.create_publisher(Clock, "/clock", 10) if clock else None
+        self.published = 0
+        self.done = threading.Event()
+        self.exit_when_done = exit_when_done
+        self.exit_code = 0
+        self._stop = threading.Event()
+        self.wait_subs = wait_for_subscribers
+        self._thread = threading.Thread(target=self._play, daemon=True)
+        self._thread.start()
+        if exit_when_done:
+            self.create_timer(0.05, self._check_done)
+
+    def _check_done(self) -> None:
+        if self.done.is_set():
+            raise SystemExit(self.exit_code)
+
+    def _await_subscribers(self) -> None:
+        """Wait (at most wait_subs s) until every topic has a subscriber: nothing sent to no one."""
+        deadline = time.monotonic() + self.wait_subs
+        while time.monotonic() < deadline and not self._stop.is_set():
+            if all(p.get_subscription_count() > 0 for p in self.pubs.values()):
+                time.sleep(0.2)  # let the subscribers' side of the match settle too
+                return
+            time.sleep(0.02)
+        self.get_logger().warning("not every topic has a subscriber; playing anyway")
+
+    def _play(self) -> None:
+        try:
+            if self.wait_subs > 0:
+                self._await_subscribers()
+            while not self._stop.is_set():
+                self._play_once()
+                if not self.loop:
+                    break
+        except BagError as e:
+            self.get_logger().error(str(e))
+            self.exit_code = 2
+        except Exception as e:  # a broken storage file mid-way: say so, stop cleanly
+            self.get_logger().error(f"{self.path}: replay stopped ({str(e).splitlines()[0]})")
+            self.exit_code = 2
+        finally:
+            self.done.set()
+
+    def _play_once(self) -> None:
+        reader, conns = open_bag(self.path, self.topics)
+        try:
+            first = None
+            wall0 = time.monotonic()
+            last_clock = -1.0
+            for conn, ts, raw in reader.messages(connections=conns):
+                if self._stop.is_set():
+                    return
+                t = ts * 1e-9
+                if first is None:
+                    first = t + self.offset
+                if t < first:
+                    continue
+                due = wall0 + (t - first) / self.rate
+                delay = due - time.monotonic()
+                if delay > 0.0005:
+                    time.sleep(delay)
+                if self.clock_pub is not None and t - last_clock >= 0.001:
+                    self.clock_pub.publish(Clock(clock=msgs.to_time(t)))
+                    last_clock = t
+                self.pubs[conn.id].publish(bytes(raw))
+                self.published += 1
+        finally:
+            reader.close()
+
+    def destroy_node(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        super().destroy_node()
+
+
+def _parse_remap(items: list[str]) -> dict[str, str]:
+    out = {}
+    for it in items:
+        if ":=" not in it:
+            raise SystemExit(f"bag_player: --remap wants FROM:=TO, got {it!r}")
+        a, b = it.split(":=", 1)
+        out[a] = b
+    return out
+
+
+def main(args: list[str] | None = None) -> None:
+    parser = parser_for("bag_player", "ked_player: replay a rosbag2 recording onto its topics.")
+    parser.add_argument("bag", help="rosbag2 directory (mcap or sqlite3)")
+    parser.add_argument("--rate", type=float, default=1.0, help="playback speed factor")
+    parser.add_argument("--loop", action="store_true", help="play again from the start")
+    parser.add_argument("--start-offset", type=float, default=0.0, help="s into the bag")
+    parser.add_argument("--topics", nargs="+", help="only these topics")
+    parser.add_argument("--remap", nargs="+", default=[], help="FROM:=TO topic renames")
+    parser.add_argument("--clock", action="store_true", help="publish /clock")
+    parser.add_argument("--wait-for-subscribers", type=float, default=0.0, metavar="S",
+                        help="wait up to S s for a subscriber on every topic before playing")
+
+    def make(ns):
+        try:
+            return PlayerNode(ns.bag, ns.rate, ns.loop, ns.start_offset, ns.topics,
+                              _parse_remap(ns.remap), ns.clock,
+                              wait_for_subscribers=ns.wait_for_subscribers)
+        except BagError as e:
+            print(f"bag_player: {e}", file=sys.stderr)
+            raise SystemExit(2) from None
+
+    sys.exit(run_node(make, parser, args))
+
+
+if __name__ == "__main__":
+    main()

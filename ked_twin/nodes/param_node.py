@@ -1,0 +1,104 @@
+"""ked_params: owns the twin's runtime parameters (INTERFACE.md), settable while everything runs.
+
+`ros2 param set /ked_params camshaft_speed_rpm 400` sends an integer: a pre-set callback turns
+it into the double the parameter is. Ranges live in ParameterDescriptors, so the middleware
+refuses what is out of range with a reason; NaN, inf and the open lower bound are checked here.
+The machine's model parameters are published read-only, for dashboards.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    ParameterDescriptor,
+    ParameterType,
+    SetParametersResult,
+)
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from ..model.machine import ConfigError, load_machine
+from ._cli import parser_for, run_node
+
+RUNTIME = {
+    # name: (default, lower bound (open), upper bound (closed), unit)
+    "camshaft_speed_rpm": (160.0, 0.0, 600.0, "rpm"),
+    "flywheel_inertia": (0.0922, 0.0, 10.0, "kg m^2 (J2)"),
+}
+MODEL_FIELDS = ("J1", "J2", "J3", "J4", "J5", "k1", "k2", "k3_low", "k3_high", "k4", "k5", "q",
+                "tau_b", "R_a", "g1", "g2", "g3", "g4", "Mfb1", "Mfb2", "Mfb4", "Mf1", "Mf2",
+                "Mf3", "Mf4")
+
+
+def runtime_descriptor(name: str) -> ParameterDescriptor:
+    _default, lo, hi, unit = RUNTIME[name]
+    return ParameterDescriptor(
+        name=name, type=ParameterType.PARAMETER_DOUBLE,
+        description=f"{unit}, in ({lo:g}, {hi:g}]",
+        floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi, step=0.0)])
+
+
+def check_runtime(name: str, value: object) -> str | None:
+    """Why value can't be taken for runtime parameter name, or None when it can."""
+    if name not in RUNTIME:
+        return None
+    _, lo, hi, unit = RUNTIME[name]
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return f"{name} must be a number ({unit}), got {type(value).__name__}"
+    if not math.isfinite(value):
+        return f"{name} must be finite, got {value}"
+    if not lo < value <= hi:
+        return f"{name} must be in ({lo:g}, {hi:g}] {unit}, got {value}"
+    return None
+
+
+def as_double(params: list[Parameter]) -> list[Parameter]:
+    """Pre-set: an integer for a runtime double (what `ros2 param set ... 400` sends) -> double."""
+    out = []
+    for p in params:
+        if p.name in RUNTIME and p.type_ == Parameter.Type.INTEGER:
+            p = Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
+        out.append(p)
+    return out
+
+
+class ParamNode(Node):
+    def __init__(self, **node_kwargs) -> None:
+        super().__init__("ked_params", **node_kwargs)
+        self.declare_parameter("machine_config", "", ParameterDescriptor(
+            description="machine YAML ('' = the nominal machine)", read_only=True))
+        path = self.get_parameter("machine_config").value or None
+        try:
+            m = load_machine(path)
+        except ConfigError as e:
+            self.get_logger().error(str(e))
+            raise
+        self.add_pre_set_parameters_callback(as_double)
+        self.add_on_set_parameters_callback(self._validate)
+        for name, (default, *_rest) in RUNTIME.items():
+            if name == "flywheel_inertia":
+                default = m.J2
+            self.declare_parameter(name, default, runtime_descriptor(name))
+        for f in MODEL_FIELDS:
+            self.declare_parameter(f"model.{f}", float(getattr(m, f)),
+                                   ParameterDescriptor(read_only=True,
+                                                       description="the machine's, read-only"))
+
+    def _validate(self, params: list[Parameter]) -> SetParametersResult:
+        for p in params:
+            why = check_runtime(p.name, p.value)
+            if why:
+                return SetParametersResult(successful=False, reason=why)
+        return SetParametersResult(successful=True)
+
+
+def main(args: list[str] | None = None) -> None:
+    parser = parser_for("param_node", "ked_params: the twin's runtime parameters.")
+    sys.exit(run_node(lambda _ns: ParamNode(), parser, args))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,65 @@
+"""recorder: writes the twin's topics (or any others) into an mcap rosbag2, for Foxglove or
+PlotJuggler. Raw CDR bytes in, raw bytes out: nothing is deserialized."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from rclpy.node import Node
+
+from ._cli import parser_for, run_node
+from .bag_player import message_class
+
+DEFAULT_TOPICS = {
+    "/twin/rocker/accel": "sensor_msgs/msg/Imu",
+    "/twin/joint_states": "sensor_msgs/msg/JointState",
+    "/twin/camshaft/tacho": "sensor_msgs/msg/TimeReference",
+    "/twin/cycle": "std_msgs/msg/Float64MultiArray",
+    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+}
+
+
+class RecorderNode(Node):
+    def __init__(self, out: str, topics: dict[str, str], storage: str = "mcap"):
+        super().__init__("ked_recorder")
+        from rosbags.rosbag2 import StoragePlugin, Writer
+        from rosbags.typesys import Stores, get_typestore
+
+        path = Path(out)
+        if path.exists():
+            raise SystemExit(f"recorder: {path} exists already; name a new directory")
+        ts = get_typestore(Stores.ROS2_JAZZY)
+        plugin = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}[storage]
+        self.writer = Writer(path, version=9, storage_plugin=plugin)
+        self.writer.open()
+        self.count = 0
+        for topic, typ in topics.items():
+            conn = self.writer.add_connection(topic, typ, typestore=ts)
+            self.create_subscription(message_class(typ), topic,
+                                     lambda raw, c=conn: self._write(c, raw), 1000, raw=True)
+
+    def _write(self, conn, raw: bytes) -> None:
+        self.writer.write(conn, self.get_clock().now().nanoseconds, raw)
+        self.count += 1
+
+    def destroy_node(self) -> None:
+        self.writer.close()
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> None:
+    parser = parser_for("recorder", "Record the twin's topics into a new mcap rosbag2.")
+    parser.add_argument("out", help="new bag directory")
+    parser.add_argument("--topics", nargs="+", help="TOPIC=TYPE pairs (default: the twin's)")
+    parser.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
+
+    def make(ns):
+        topics = dict(t.split("=", 1) for t in ns.topics) if ns.topics else DEFAULT_TOPICS
+        return RecorderNode(ns.out, topics, ns.storage)
+
+    sys.exit(run_node(make, parser, args))
+
+
+if __name__ == "__main__":
+    main()

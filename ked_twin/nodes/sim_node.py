@@ -1,0 +1,197 @@
+"""ked_sim: the twin in real time (wall clock, or /clock with use_sim_time).
+
+Computes ahead of the clock in chunks (model.runner), then publishes each sample when its time
+comes: /twin/rocker/accel (Imu, the virtual accelerometer), /twin/joint_states, one
+/twin/camshaft/tacho per simulated cycle, /twin/cycle (the cycle on a cam-angle grid), and its
+health on /diagnostics. Speed and flywheel inertia come from ked_params while it runs.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections import deque
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rcl_interfaces.msg import ParameterDescriptor, ParameterEvent
+from rcl_interfaces.srv import GetParameters
+from rclpy.node import Node
+from rclpy.parameter import parameter_value_to_python
+from sensor_msgs.msg import Imu, JointState, TimeReference
+from std_msgs.msg import Float64MultiArray
+
+from ..model import dynamics as d
+from ..model.integrate import C
+from ..model.machine import ConfigError, load_machine
+from ..model.runner import Runner
+from . import messages as msgs
+from ._cli import parser_for, run_node
+from .param_node import RUNTIME, check_runtime
+
+SAMPLE_COLS = ("ddgamma5", "alpha2", "dalpha2", "gamma5", "dgamma5")
+
+
+class SimNode(Node):
+    def __init__(self, **node_kwargs) -> None:
+        super().__init__("ked_sim", **node_kwargs)
+        P = self.declare_parameter
+        P("machine_config", "", ParameterDescriptor(description="machine YAML ('' = nominal)",
+                                                   read_only=True))
+        P("sample_rate_hz", 2000.0, ParameterDescriptor(description="Hz, published samples"))
+        P("points_per_cycle", 720, ParameterDescriptor(description="cam-angle grid of /twin/cycle"))
+        P("chunk_s", 0.05, ParameterDescriptor(description="s of model computed at a time"))
+        P("lead_s", 0.1, ParameterDescriptor(description="s computed ahead of the clock"))
+        P("publish_period_s", 0.001, ParameterDescriptor(description="s between publish ticks"))
+        P("speed_ramp_rpm_per_s", 200.0, ParameterDescriptor(description="rpm/s, drive ramp"))
+        P("params_node", "/ked_params", ParameterDescriptor(description="owner of the runtime "
+                                                                        "parameters"))
+        P("camshaft_speed_rpm", 160.0, ParameterDescriptor(
+            description="rpm at start, until params_node answers", read_only=True))
+        g = self.get_parameter
+        try:
+            self.machine = load_machine(g("machine_config").value or None)
+        except ConfigError as e:
+            self.get_logger().error(str(e))
+            raise
+        self.fs = float(g("sample_rate_hz").value)
+        self.n_cycle = int(g("points_per_cycle").value)
+        self.chunk = float(g("chunk_s").value)
+        self.lead = float(g("lead_s").value)
+        self.params_node = g("params_node").value
+        rpm0 = float(g("camshaft_speed_rpm").value)
+        self.runner = Runner(self.machine, rpm0, float(g("speed_ramp_rpm_per_s").value))
+        self.R_a = self.machine.R_a
+
+        self.pub_accel = self.create_publisher(Imu, "/twin/rocker/accel", msgs.sensor_qos(100))
+        self.pub_joints = self.create_publisher(JointState, "/twin/joint_states", 100)
+        self.pub_tacho = self.create_publisher(TimeReference, "/twin/camshaft/tacho", 10)
+        self.pub_cycle = self.create_publisher(Float64MultiArray, "/twin/cycle", 10)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+
+        self.t0_clock: float | None = None   # clock time (s) of model time 0
+        self._next_sample = 0                 # index k of the next sample, at k / fs
+        self._samples: deque[tuple[np.ndarray, np.ndarray]] = deque()
+        self._events: deque[tuple[float, str, object]] = deque()  # (t, kind, payload)
+        self._compute_wall = 0.0
+        self._late: list[float] = []
+        self._published = 0
+        self.cycles_published = 0
+        self.last_cycle: dict[str, np.ndarray] | None = None
+
+        self.create_subscription(ParameterEvent, "/parameter_events", self._on_param_event, 50)
+        self._get_client = self.create_client(GetParameters, f"{self.params_node}/get_parameters")
+        self._fetched = False
+        self.create_timer(float(g("publish_period_s").value), self._tick)
+        self.create_timer(1.0, self._diagnose)
+        self.create_timer(0.2, self._fetch_params)
+
+    # --- runtime parameters, owned by ked_params -------------------------------------------
+    def _fetch_params(self) -> None:
+        if self._fetched or not self._get_client.service_is_ready():
+            return
+        self._fetched = True
+        fut = self._get_client.call_async(GetParameters.Request(names=list(RUNTIME)))
+        fut.add_done_callback(lambda f: self._apply(
+            zip(RUNTIME, [parameter_value_to_python(v) for v in f.result().values], strict=True))
+            if f.result() else None)
+
+    def _on_param_event(self, ev: ParameterEvent) -> None:
+        if ev.node != self.params_node:
+            return
+        self._apply((p.name, parameter_value_to_python(p.value))
+                    for p in list(ev.new_parameters) + list(ev.changed_parameters))
+
+    def _apply(self, items) -> None:
+        for name, value in items:
+            if name not in RUNTIME:
+                continue
+            why = check_runtime(name, value)
+            if why:  # ked_params refuses these; a stray publisher must not reach the model
+                self.get_logger().warning(f"ignored {name}={value!r}: {why}")
+                continue
+            if name == "camshaft_speed_rpm":
+                self.runner.set_speed(float(value))
+            else:
+                self.runner.set_J2(float(value))
+            self.get_logger().info(f"{name} -> {float(value):g}")
+
+    # --- the real-time loop ----------------------------------------------------------------
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _compute_ahead(self, until: float) -> None:
+        while self.runner.t < until:
+            w0 = time.perf_counter()
+            rows, cycles = self.runner.advance(self.chunk)
+            t = rows[:, 0]
+            k1 = int(np.floor(t[-1] * self.fs))
+            ks = np.arange(self._next_sample, k1 + 1)
+            ts = ks / self.fs
+            vals = np.column_stack([np.interp(ts, t, rows[:, C[c]]) for c in SAMPLE_COLS])
+            self._next_sample = k1 + 1
+            self._samples.append((ts, vals))
+            for tc in self.runner.tacho_instants(rows):
+                self._events.append((tc, "tacho", None))
+            for cyc in cycles:
+                self._events.append((cyc.t1, "cycle", cyc.per_angle(self.n_cycle)))
+            self._compute_wall += time.perf_counter() - w0
+
+    def _tick(self) -> None:
+        now = self._now()
+        if now <= 0.0:
+            return  # use_sim_time and no /clock yet
+        if self.t0_clock is None:
+            self.t0_clock = now
+        rel = now - self.t0_clock
+        self._compute_ahead(rel + self.lead)
+        base = self.t0_clock
+        while self._samples and self._samples[0][0][0] <= rel:
+            ts, vals = self._samples[0]
+            n = int(np.searchsorted(ts, rel, side="right"))
+            for j in range(n):
+                stamp = base + ts[j]
+                a, a2, da2, g5, dg5 = vals[j]
+                self.pub_accel.publish(msgs.imu(stamp, self.R_a * a))
+                self.pub_joints.publish(msgs.joint_state(stamp, (a2 % (2 * np.pi), g5), (da2, dg5)))
+                self._late.append(rel - ts[j])
+            self._published += n
+            if n == len(ts):
+                self._samples.popleft()
+            else:
+                self._samples[0] = (ts[n:], vals[n:])
+                break
+        while self._events and self._events[0][0] <= rel:
+            t, kind, payload = self._events.popleft()
+            if kind == "tacho":
+                self.pub_tacho.publish(msgs.time_reference(base + t))
+            else:
+                self.pub_cycle.publish(msgs.labelled_array(payload))
+                self.cycles_published += 1
+                self.last_cycle = payload
+
+    def _diagnose(self) -> None:
+        if self.t0_clock is None:
+            return
+        rel = self._now() - self.t0_clock
+        late = np.array(self._late) if self._late else np.zeros(1)
+        self._late.clear()
+        rtf = self.runner.t / max(self._compute_wall, 1e-9)
+        lag = float(late.max())
+        level = DiagnosticStatus.OK if rtf > 2.0 and lag < 0.05 else DiagnosticStatus.WARN
+        text = "running" if level == DiagnosticStatus.OK else "falling behind"
+        self.pub_diag.publish(msgs.diagnostic("ked_sim", level, text, {
+            "compute_real_time_factor": rtf, "publish_lag_max_ms": 1e3 * lag,
+            "publish_lag_mean_ms": 1e3 * float(late.mean()), "model_time_s": rel,
+            "camshaft_speed_rpm": self.runner.rpm,
+            "flywheel_inertia": float(self.runner.sim.p[d.J2]),
+            "samples_published": self._published}, self.get_clock().now().to_msg()))
+
+
+def main(args: list[str] | None = None) -> None:
+    parser = parser_for("sim_node", "ked_sim: the twin in real time; see INTERFACE.md.")
+    sys.exit(run_node(lambda _ns: SimNode(), parser, args))
+
+
+if __name__ == "__main__":
+    main()

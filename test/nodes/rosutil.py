@@ -1,0 +1,57 @@
+"""In-process ROS helpers for the node tests: an executor thread, waits without races."""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+from contextlib import contextmanager
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+
+assert os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") == "LOCALHOST"
+
+
+@contextmanager
+def spinning(*nodes):
+    """Spin the nodes in a background executor thread; destroy them afterwards."""
+    ex = SingleThreadedExecutor()  # what rclpy.spin uses
+    for n in nodes:
+        ex.add_node(n)
+    th = threading.Thread(target=ex.spin, daemon=True)
+    th.start()
+    try:
+        yield ex
+    finally:
+        ex.shutdown(timeout_sec=2.0)
+        th.join(timeout=2.0)
+        for n in nodes:
+            n.destroy_node()
+
+
+def wait_for(pred, timeout: float, what: str = "condition"):
+    """Poll pred until it is truthy (returned) or fail after timeout s."""
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        v = pred()
+        if v:
+            return v
+        time.sleep(0.02)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+def call(client, request, timeout: float = 10.0):
+    assert client.wait_for_service(timeout_sec=timeout), "service not available"
+    fut = client.call_async(request)
+    wait_for(fut.done, timeout, "service response")
+    return fut.result()
+
+
+@contextmanager
+def ros_context():
+    rclpy.init()
+    try:
+        yield
+    finally:
+        rclpy.try_shutdown()

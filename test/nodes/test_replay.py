@@ -1,0 +1,87 @@
+"""A recording written in the test, replayed by bag_player (a real process) into the comparator."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ked_twin.analysis.compare import TwinCache, compare_cycle, complete_cycles
+from ked_twin.analysis.recording import read_recording
+from ked_twin.model.machine import nominal
+from ked_twin.nodes.comparator_node import ComparatorNode
+from ked_twin.plant.bagio import write_bag
+from ked_twin.plant.plant import PlantConfig, simulate
+
+from .rosutil import ros_context, spinning, wait_for
+
+pytestmark = pytest.mark.ros
+PLAYER = [sys.executable, "-m", "ked_twin.nodes.bag_player"]
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    rec = simulate(nominal(), PlantConfig(rpm=243.7, cycles=6, fs=5000.0, seed=11))
+    path = tmp_path_factory.mktemp("bags") / "nominal_243"
+    write_bag(rec, path, storage="mcap")
+    return path
+
+
+def play(bag: Path, *args: str) -> subprocess.Popen:
+    env = dict(os.environ)
+    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    return subprocess.Popen([*PLAYER, str(bag), "--wait-for-subscribers", "10", *args], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def offline(bag: Path, twins: TwinCache):
+    rec = read_recording(bag)
+    m = twins.m
+    return [compare_cycle(rec.t, rec.a_t / m.R_a, t0, t1, twins(60.0 / (t1 - t0)))
+            for t0, t1 in complete_cycles(rec.t, rec.tacho)]
+
+
+def test_replay_gives_offline_errors(recording):
+    with ros_context():
+        comp = ComparatorNode()
+        expected = offline(recording, TwinCache(comp.machine))
+        with spinning(comp):
+            proc = play(recording)
+            try:
+                wait_for(lambda: comp.cycles_compared >= len(expected), 60, "every cycle compared")
+            finally:
+                _out, err = proc.communicate(timeout=30)
+        assert proc.returncode == 0, err
+    got = list(comp.results)
+    assert len(got) == len(expected) >= 4
+    for g, e in zip(got, expected, strict=True):
+        assert g.t_start == e.t_start
+        assert g.nrmse == pytest.approx(e.nrmse, rel=1e-12)
+        assert g.peak_error == pytest.approx(e.peak_error, rel=1e-12)
+        np.testing.assert_allclose(g.residual, e.residual, rtol=1e-12, atol=1e-9)
+    assert all(g.nrmse < 0.05 for g in got)  # the nominal twin explains a nominal machine
+
+
+def test_rate_4_drops_nothing(recording):
+    n_accel = read_recording(recording).t.size
+    with ros_context():
+        comp = ComparatorNode()
+        with spinning(comp):
+            proc = play(recording, "--rate", "4")
+            try:
+                wait_for(lambda: proc.poll() is not None, 60, "the player to finish")
+                wait_for(lambda: comp.received_accel >= n_accel, 10, "every sample to arrive")
+            finally:
+                if proc.poll() is None:
+                    proc.kill()
+        assert comp.received_accel == n_accel
+        assert comp.bad_messages == 0
+
+
+def test_player_refuses_missing_bag(tmp_path):
+    proc = play(tmp_path / "nothing_here")
+    _out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 2
+    assert "no such bag" in err and "Traceback" not in err
