@@ -11,7 +11,7 @@ EXECUTABLES = {
     "comparator_node": "ked_twin.nodes.comparator_node:main",
     "bag_player": "ked_twin.nodes.bag_player:main",
     "recorder": "ked_twin.nodes.recorder:main",
-    "close_loop": "ked_twin.close_loop:main",
+    "close_loop": "ked_twin.close_loop:_entry",
 }
 
 setup(

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..model import effects
 from ..model.integrate import C, steady_state
 from ..model.machine import Machine
 
@@ -53,7 +54,13 @@ def align_to_tacho(rec: np.ndarray, rpm: float) -> tuple[np.ndarray, np.ndarray]
 
 def twin_cycle(m: Machine, rpm: float, p: np.ndarray | None = None,
                tab: np.ndarray | None = None) -> TwinCycle:
-    """Steady state of machine m at rpm (shooting), as a TwinCycle aligned to the tachometer."""
+    """Steady state of machine m at rpm (shooting), as a TwinCycle aligned to the tachometer.
+
+    An effect the machine file carries is applied (except a measurement one, sensor_gravity,
+    which changes what the sensor reads, not the rocker's motion compared here).
+    """
+    if p is None and tab is None:
+        m, p, tab = effects.apply(m, rpm, effects.from_machine(m))
     ss = steady_state(m, rpm, p=p, tab=tab)
     tau, acc = align_to_tacho(ss.cycle, rpm)
     return TwinCycle(rpm=rpm, tau=tau, ddgamma5=acc, periodic=ss.periodic, change=ss.change)

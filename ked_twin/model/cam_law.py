@@ -8,6 +8,7 @@ tau_c = dB/dalpha2 (rad/rad), dtau_c = d2B/dalpha2^2 (1/rad).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -151,21 +152,28 @@ class CamLaw:
             dtc[m] = h * acc / beta**2
         return B, tc, dtc
 
+    @functools.lru_cache(maxsize=32)  # noqa: B019  (laws are few, frozen and shared)
+    def _table(self, n: int) -> np.ndarray:
+        a = np.arange(n) * (TWO_PI / n)
+        t = np.column_stack(self.evaluate(a))
+        t.flags.writeable = False
+        return t
+
     def table(self, n: int = 3600) -> np.ndarray:
         """Nodes (n, 3) of B, tau_c, dtau_c on a uniform grid of one revolution.
 
         The integration kernel interpolates these with quintic Hermite polynomials, so an
         effect (a profile bump) can be added to the table without touching the kernel.
+        A fresh copy each call: callers may change it.
         """
-        a = np.arange(n) * (TWO_PI / n)
-        return np.column_stack(self.evaluate(a))
+        return self._table(n).copy()
 
-    @property
+    @functools.cached_property
     def tau_c_range(self) -> tuple[float, float]:
         _, tc, _ = self.evaluate(np.linspace(0.0, TWO_PI, 36001))
         return float(tc.min()), float(tc.max())
 
-    @property
+    @functools.cached_property
     def tau_c_average(self) -> float:
         """RMS of tau_c over the rises and returns: the constant ratio of the simplified model.
 

@@ -97,6 +97,27 @@ class Effect:
         return {"name": self.name, "parameters": dict(self.parameters)}
 
 
+def from_machine(m: Machine) -> Effect | None:
+    """The effect a machine file carries (close_loop's augmented machine), validated."""
+    raw = m.extra.get("effect")
+    if raw is None:
+        return None
+    if not isinstance(raw, dict) or "name" not in raw:
+        raise ConfigError("effect: expected a mapping with name and parameters")
+    params = raw.get("parameters") or {}
+    if not isinstance(params, dict):
+        raise ConfigError("effect.parameters: expected a mapping")
+    return Effect(str(raw["name"]), {k: v for k, v in params.items()})
+
+
+def machine_with_effect(m: Machine, effect: Effect | None) -> Machine:
+    """m with the effect recorded in it (and its drifted parameters set), for a machine file."""
+    if effect is None:
+        return m
+    drifted, _, _ = apply(m, 160.0, effect)
+    return drifted.with_(extra={**m.extra, "effect": effect.to_dict()})
+
+
 def cam_bump_nodes(nodes: np.ndarray, height: float, center_deg: float,
                    width_deg: float) -> np.ndarray:
     """Table nodes (B, tau_c, dtau_c) with the raised-cosine profile error added."""

@@ -15,6 +15,7 @@ regularization parameter and no step limit from stiff regularized friction.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -215,6 +216,7 @@ def _kinematic_state(p, tab, t):
     return q, v
 
 
+@functools.lru_cache(maxsize=256)
 def highest_frequency(m: Machine) -> float:
     """Highest natural frequency (Hz) of the simplified linear model, with k3_high."""
     from .modal import natural_frequencies
@@ -330,13 +332,14 @@ def _cycle_map(sim: Sim, x: np.ndarray, n: int) -> np.ndarray:
 
 def steady_state(m: Machine, rpm: float, p: np.ndarray | None = None,
                  tab: np.ndarray | None = None, tol: float = 1e-2, newton_tol: float = 1e-3,
-                 warmup_cycles: int = 4,
+                 warmup_cycles: int = 4, x0: np.ndarray | None = None,
                  max_newton: int = 12, check_cycles: int = 6,
                  steps_per_period: float = STEPS_PER_PERIOD, multiple_of: int = 1) -> SteadyState:
     """Find the periodic state by shooting (Newton on the one-cycle map), then verify it.
 
     The low modes are almost undamped, so waiting for the transient costs tens of seconds of
-    machine time; Newton converges in a few cycle evaluations instead. The map is only
+    machine time; Newton converges in a few cycle evaluations instead (from x0, a nearby
+    periodic state, when given: a fit warm-starts from the nominal machine's). The map is only
     piecewise smooth (stick-slip, backlash), so Newton stops once consecutive cycles differ
     by less than newton_tol. The result is checked by running check_cycles more cycles: if they
     differ by more than tol (the orbit is unstable or absent: backlash rattle), `periodic` is
@@ -346,8 +349,8 @@ def steady_state(m: Machine, rpm: float, p: np.ndarray | None = None,
     sim = make_sim(m, rpm, p, tab, steps_per_period, multiple_of)
     n = round(sim.period / sim.dt)
     shift = shift_per_cycle()
-    x = sim.state()
-    for _ in range(warmup_cycles):
+    x = sim.state() if x0 is None else np.array(x0, dtype=float)
+    for _ in range(warmup_cycles if x0 is None else 0):
         x = _cycle_map(sim, x, n) - shift
     scale = np.array([1e-7] * 5 + [1e-5] * 5)
     mult = np.full(10, np.nan)

@@ -91,6 +91,7 @@ class Machine:
             "cam_law": [_segment_dict(s) for s in self.cam_law.segments],
             "operating_speeds_rpm": list(self.operating_speeds_rpm),
             **({"rigid_drive": True} if self.rigid_drive else {}),
+            **({"effect": self.extra["effect"]} if "effect" in self.extra else {}),
         }
 
 
@@ -198,6 +199,7 @@ def machine_from_dict(d: Any) -> Machine:
         cam_law=parse_cam_law(d.get("cam_law")),
         operating_speeds_rpm=tuple(float(s) for s in speeds),
         rigid_drive=bool(d.get("rigid_drive", False)),
+        extra={"effect": d["effect"]} if d.get("effect") is not None else {},
     )
     _check_positive(m)
     return m

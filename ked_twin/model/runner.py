@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import dynamics as d
+from . import effects
 from .integrate import STEPS_PER_PERIOD, C, Sim, _kinematic_state, highest_frequency
 from .machine import Machine
 
@@ -50,8 +51,10 @@ class Runner:
     def __init__(self, m: Machine, rpm: float, ramp_rpm_s: float = 200.0,
                  p: np.ndarray | None = None, tab_nodes: np.ndarray | None = None,
                  steps_per_period: float = STEPS_PER_PERIOD):
+        if p is None:  # the machine file may carry an effect (close_loop's augmented machine)
+            m, p, tab_nodes = effects.apply(m, rpm, effects.from_machine(m))
         self.m = m
-        p = d.pack(m, rpm) if p is None else p.copy()
+        p = p.copy()
         tab = d.cam_coefficients(m.cam_law.table() if tab_nodes is None else tab_nodes)
         dt = 1.0 / (steps_per_period * highest_frequency(m))
         q, v = _kinematic_state(p, tab, 0.0)

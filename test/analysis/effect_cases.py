@@ -1,0 +1,96 @@
+"""Seeded draws of every effect of EFFECTS.md, at sizes a recording shows above its noise."""
+
+import math
+
+import numpy as np
+
+from ked_twin.model.effects import Effect
+from ked_twin.model.integrate import steady_state
+from ked_twin.model.machine import nominal
+
+
+def draw(name: str, rng: np.random.Generator) -> Effect:
+    u = rng.uniform
+    sign = rng.choice([-1.0, 1.0])
+    p = {
+        "cam_backlash": lambda: {"g3": u(8e-4, 3e-3)},
+        # below the belt resonances (orders 1-4): above them the belts filter a ripple away
+        "input_speed_ripple": lambda: {"amplitude": u(4e-3, 1.2e-2),
+                                       "order": int(rng.integers(1, 4)),
+                                       "phase": u(0, 2 * math.pi)},
+        "rocker_unbalance": lambda: {"torque": u(0.6, 2.0), "phase": u(0, 2 * math.pi)},
+        "sensor_gravity": lambda: {"phase": u(0, 2 * math.pi)},
+        "process_load": lambda: (lambda a: {"torque": u(1.0, 3.0), "from_deg": a,
+                                            "to_deg": (a + u(30, 90)) % 360})(u(0, 300)),
+        "cam_profile_error": lambda: {"height": sign * u(6e-4, 2e-3), "center_deg": u(0, 360),
+                                      "width_deg": u(8, 30)},
+        # on the follower -> rocker belt: on belts 1 and 2, J1 and J2 filter a meshing error of
+        # 10+ teeth per turn below the noise (the fit still tries all three elements)
+        "belt_meshing": lambda: {"amplitude": u(4e-4, 1e-3), "teeth": int(rng.integers(15, 46)),
+                                 "element": 4},
+        "flywheel_change": lambda: {"J2": 0.0922 * rng.choice([u(0.5, 0.75), u(1.4, 2.5)])},
+        "belt_stiffness_loss": lambda: {"k4": u(1500.0, 3300.0)},
+        "friction_increase": lambda: {"Mf2": u(2.0, 4.0)},
+    }[name]()
+    return Effect(name, p)
+
+
+def speed_range(name: str) -> tuple[float, float]:
+    """Where the effect can be judged cycle by cycle. Gravity's 9.81 m/s^2 is under 1.5 % of the
+    rocker's acceleration above 260 rpm, below the twin's floor against the plant (~0.5-1 %);
+    from about 270 rpm the cam-backlash impacts make consecutive cycles differ by tens of percent
+    (the paper's Fig. 9 shows one cycle of it), so no cycle repeats to compare with."""
+    return {"sensor_gravity": (120.0, 260.0), "cam_backlash": (120.0, 260.0)}.get(
+        name, (120.0, 420.0))
+
+
+def repeating_speed(rng: np.random.Generator, lo: float = 120.0, hi: float = 420.0) -> float:
+    """A speed in [lo, hi] where the nominal machine repeats its cycle, and still does 5 rpm either
+    side (EFFECTS.md: identification is judged where the cycle repeats; next to a rattling band
+    an effect can flip the machine onto another branch)."""
+    m = nominal()
+    while True:
+        rpm = float(rng.uniform(lo, hi))
+        if all(_repeats(m, r) for r in (rpm, rpm - 5.0, rpm + 5.0)):
+            return rpm
+
+
+def observable(effect: Effect, rpm: float, min_nrmse: float = 0.03) -> bool:
+    """Whether the twin predicts the effect to change the rocker acceleration by min_nrmse: an
+    effect a recording does not show cannot be identified (close_loop then says none)."""
+    from ked_twin.analysis.identify import Evaluator, nrmse
+
+    ev = Evaluator(nominal(), rpm, n=360)
+    return nrmse(ev.nominal, ev.predict(effect)) >= min_nrmse
+
+
+def off_resonance(effect: Effect, rpm: float) -> bool:
+    """A speed ripple whose frequency sits within 15 % of the 6 or 14 Hz mode makes the machine
+    resonate; close_loop's ripple fit does not converge there (a known limitation)."""
+    if effect.name != "input_speed_ripple":
+        return True
+    f = effect.parameters["order"] * rpm / 60.0
+    return all(abs(f / fn - 1.0) > 0.15 for fn in (5.9, 14.1))
+
+
+def draw_case(name: str, rng: np.random.Generator) -> tuple[Effect, float]:
+    """An effect of EFFECTS.md and a repeating speed where a recording shows it."""
+    while True:
+        effect = draw(name, rng)
+        rpm = repeating_speed(rng, *speed_range(name))
+        if off_resonance(effect, rpm) and observable(effect, rpm):
+            return effect, rpm
+
+
+def _repeats(m, rpm: float) -> bool:
+    ss = steady_state(m, rpm, check_cycles=10)
+    return ss.periodic and ss.change < 5e-3
+
+
+def first_param_error(true: Effect, found: dict) -> float:
+    """Relative error of the first parameter; for a phase, the angle error in rad."""
+    k = next(iter(true.parameters))
+    a, b = true.parameters[k], found["parameters"].get(k, math.nan)
+    if k == "phase":
+        return abs((b - a + math.pi) % (2 * math.pi) - math.pi)
+    return abs(b - a) / abs(a)
