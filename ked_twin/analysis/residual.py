@@ -57,7 +57,9 @@ def signature(residual: np.ndarray, measured: np.ndarray, rpm: float, alpha2: np
         "bands": bands,
         "correlation": corr,
         "impact_crest_factor": crest,
-        "impulsive": crest > 4.0,
+        # a Gaussian residual's envelope has a crest near 3-4; shocks stand well above it and
+        # carry a real share of the energy above 200 Hz
+        "impulsive": crest > 6.0 and bands["200-500 Hz"] + bands["500-5000 Hz"] > 0.1,
     }
 
 
@@ -67,7 +69,9 @@ def describe(sig: dict) -> str:
     orders = ", ".join(str(o["order"]) for o in sig["top_orders"][:3])
     band = max(sig["bands"], key=sig["bands"].get)
     follow = max(sig["correlation"], key=lambda k: abs(sig["correlation"][k]))
+    r = sig["correlation"][follow]
+    follows = (f"follows {follow} (r = {r:+.2f})" if abs(r) > 0.3
+               else "follows no function of the rocker's state")
     return (f"residual {100 * sig['relative_rms']:.1f} % of the signal, most of it at cam "
-            f"angle {where} deg, orders {orders}, band {band}; follows {follow} "
-            f"(r = {sig['correlation'][follow]:+.2f})"
+            f"angle {where} deg, orders {orders}, band {band}; {follows}"
             + ("; impulsive" if sig["impulsive"] else ""))

@@ -125,6 +125,9 @@ class ComparatorNode(Node):
             "phase": np.arange(self.n) / self.n, "measured": c.measured, "twin": c.twin,
             "residual": c.residual}))
         self._diagnose(c)
+        self.get_logger().info(f"cycle {self.cycles_compared}: {c.rpm:.1f} rpm, nrmse "
+                               f"{c.nrmse:.3f}, rms error {c.rms_error:.0f}, peak error "
+                               f"{c.peak_error:.0f} rad/s^2")
 
     def destroy_node(self) -> None:
         self._stop.set()

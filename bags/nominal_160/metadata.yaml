@@ -1,0 +1,38 @@
+rosbag2_bagfile_information:
+  compression_format: ''
+  compression_mode: ''
+  custom_data: null
+  duration:
+    nanoseconds: 3110399744
+  files:
+  - duration:
+      nanoseconds: 3110399744
+    message_count: 7785
+    path: nominal_160.mcap
+    starting_time:
+      nanoseconds_since_epoch: 1765025156142513152
+  message_count: 7785
+  relative_file_paths:
+  - nominal_160.mcap
+  ros_distro: rosbags
+  starting_time:
+    nanoseconds_since_epoch: 1765025156142513152
+  storage_identifier: mcap
+  topics_with_message_count:
+  - message_count: 7777
+    topic_metadata:
+      name: /rocker/accel
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: sensor_msgs/msg/Imu
+      type_description_hash: 
+        RIHS01_7d9a00ff131080897a5ec7e26e315954b8eae3353c3f995c55faf71574000b5b
+  - message_count: 8
+    topic_metadata:
+      name: /camshaft/tacho
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: sensor_msgs/msg/TimeReference
+      type_description_hash: 
+        RIHS01_dd66e84cf40bbb5d5a40472e6ecf2675a031334d4c426abdb2ad41801a8efc99
+  version: 9
