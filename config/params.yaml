@@ -5,7 +5,7 @@ ked_sim:
     points_per_cycle: 720
     chunk_s: 0.05
     lead_s: 0.1
-    publish_period_s: 0.001
+    publish_period_s: 0.0005
     speed_ramp_rpm_per_s: 200.0
     params_node: /ked_params
 ked_params:

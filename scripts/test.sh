@@ -4,5 +4,5 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/env.sh
 scripts/setup.sh
-.venv/bin/ruff check ked_twin test bench scripts launch
+.venv/bin/ruff check ked_twin test bench scripts launch bags
 .venv/bin/python -m pytest -q "$@"

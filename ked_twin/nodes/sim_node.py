@@ -42,7 +42,7 @@ class SimNode(Node):
         P("points_per_cycle", 720, ParameterDescriptor(description="cam-angle grid of /twin/cycle"))
         P("chunk_s", 0.05, ParameterDescriptor(description="s of model computed at a time"))
         P("lead_s", 0.1, ParameterDescriptor(description="s computed ahead of the clock"))
-        P("publish_period_s", 0.001, ParameterDescriptor(description="s between publish ticks"))
+        P("publish_period_s", 0.0005, ParameterDescriptor(description="s between publish ticks"))
         P("speed_ramp_rpm_per_s", 200.0, ParameterDescriptor(description="rpm/s, drive ramp"))
         P("params_node", "/ked_params", ParameterDescriptor(description="owner of the runtime "
                                                                         "parameters"))
