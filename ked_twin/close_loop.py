@@ -46,12 +46,24 @@ def measured_cycles(rec: Recording, R_a: float,
             notes.append(f"left out {int((~ok).sum())} cycles whose length is more than 20 % off "
                          f"the median (tachometer glitch: missing or extra pulse)")
         pairs = [p for p, good in zip(pairs, ok, strict=True) if good]
+    # a cycle with a hole in its samples (dropped samples) would be compared on interpolation
+    dt = float(np.median(np.diff(rec.t)))
+    holes = [p for p in pairs if _largest_gap(rec.t, *p) > 3.0 * dt]
+    if holes:
+        notes.append(f"left out {len(holes)} cycles with a gap of dropped samples")
+        pairs = [p for p in pairs if p not in holes]
     frac = np.arange(n) / n
     rows, rpms = [], []
     for t0, t1 in pairs:
         rows.append(np.interp(t0 + frac * (t1 - t0), rec.t, rec.a_t) / R_a)
         rpms.append(60.0 / (t1 - t0))
     return np.array(rows).reshape(-1, n), np.array(rpms), notes
+
+
+def _largest_gap(t: np.ndarray, t0: float, t1: float) -> float:
+    i0, i1 = np.searchsorted(t, t0) - 1, np.searchsorted(t, t1) + 1
+    seg = t[max(i0, 0):i1]
+    return float(np.diff(seg).max()) if seg.size > 1 else float("inf")
 
 
 def analyse(bag: str, m: Machine, out: Path, figures: bool = True) -> dict:

@@ -2,8 +2,9 @@
 
 Topics and types are those of INTERFACE.md. Times in s (from the stamps, never from metadata),
 tangential acceleration a_t in m/s^2. Anything unusable raises RecordingError with a one-line
-message; what can be repaired (unsorted or duplicated stamps, non-finite samples) is repaired
-and said in `notes`.
+message; what can be repaired (stamps going backwards or repeating, non-finite samples) is
+repaired and said in `notes`: samples whose stamps go backwards or repeat are dropped (never
+re-sorted: their values would be paired with wrong instants).
 """
 
 from __future__ import annotations
@@ -94,14 +95,17 @@ def make_recording(t: np.ndarray, a: np.ndarray, tacho: np.ndarray, source: str 
     if not ok.all():
         notes.append(f"dropped {int((~ok).sum())} non-finite or absurd samples")
         t, a = t[ok], a[ok]
-    order = np.argsort(t, kind="stable")
-    if np.any(np.diff(order) < 0):
-        notes.append("samples out of order: sorted by stamp")
-        t, a = t[order], a[order]
-    keep = np.concatenate([[True], np.diff(t) > 0])
-    if not keep.all():
-        notes.append(f"dropped {int((~keep).sum())} samples with duplicated stamps")
-        t, a = t[keep], a[keep]
+    # a sample whose stamp does not advance past every earlier one cannot be placed: a DAQ
+    # clock that jumped back, or a duplicate. Re-sorting would pair values with wrong instants.
+    prev = np.concatenate([[-np.inf], np.maximum.accumulate(t)[:-1]])
+    back = t < prev
+    dup = t == prev
+    if back.any():
+        notes.append(f"dropped {int(back.sum())} samples whose stamps went backwards")
+    if dup.any():
+        notes.append(f"dropped {int(dup.sum())} samples with duplicated stamps")
+    keep = ~(back | dup)
+    t, a = t[keep], a[keep]
     tacho = np.unique(tacho[np.isfinite(tacho)])
     if tacho.size == 0:
         raise RecordingError(f"{source}: no tachometer pulses")

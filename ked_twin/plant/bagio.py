@@ -72,8 +72,13 @@ def tacho_cdr(typestore, t: float, stamp: float) -> bytes:
         time_ref=Time(sec=rs, nanosec=rns), source="tacho"), TACHO_TYPE))
 
 
-def write_bag(rec: Recording, path: str | Path, storage: str = "mcap") -> Path:
-    """Write rec as a new rosbag2 directory at path (mcap or sqlite3 storage)."""
+def write_bag(rec: Recording, path: str | Path, storage: str = "mcap",
+              keep_order: bool = False) -> Path:
+    """Write rec as a new rosbag2 directory at path (mcap or sqlite3 storage).
+
+    keep_order: samples are logged in array order (log times increasing) whatever their header
+    stamps say, as a recorder does when a DAQ's stamps go backwards.
+    """
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
 
@@ -84,11 +89,13 @@ def write_bag(rec: Recording, path: str | Path, storage: str = "mcap") -> Path:
     with Writer(path, version=9, storage_plugin=plugin) as w:
         ca = w.add_connection(ACCEL_TOPIC, ACCEL_TYPE, typestore=ts)
         ct = w.add_connection(TACHO_TOPIC, TACHO_TYPE, typestore=ts)
-        events = [(t, 0, i) for i, t in enumerate(rec.t)] + [(t, 1, i) for i, t in
-                                                              enumerate(rec.tacho)]
+        log_t = np.sort(rec.t) if keep_order else rec.t
+        events = [(lt, 0, i) for i, lt in enumerate(log_t)] + [(t, 1, i) for i, t in
+                                                               enumerate(rec.tacho)]
         events.sort()
-        for t, kind, i in events:
-            ns = round(t * 1e9)
+        for lt, kind, i in events:
+            t = float(rec.t[i]) if kind == 0 else lt
+            ns = round(lt * 1e9)
             if kind == 0:
                 sec, nsec = _split(t)
                 struct.pack_into("<iI", tpl, 4, sec, nsec)

@@ -1,0 +1,50 @@
+"""close_loop on broken recordings: one line and exit 2, or correct handling said in notes."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from ked_twin.analysis.recording import RecordingError, read_recording
+
+from .bad_bags import make
+
+FATAL = ["missing", "empty_dir", "random_bytes", "no_storage", "no_storage_sqlite",
+         "truncated_10", "truncated_50", "truncated_90", "truncated_50_sqlite", "no_tacho",
+         "too_short"]
+REPAIRED = {"nan_samples": "non-finite or absurd", "stamps_backwards": "went backwards",
+            "duplicated_stamps": "duplicated stamps", "missing_pulse": "tachometer glitch"}
+
+
+def close_loop(bag, out):
+    return subprocess.run([sys.executable, "-m", "ked_twin.close_loop", str(bag), "--json",
+                           str(out), "--no-figures"], capture_output=True, text=True, timeout=300)
+
+
+@pytest.mark.parametrize("case", FATAL)
+def test_unusable_recording_is_one_line_exit_2(tmp_path, case):
+    bag = make(case, tmp_path)
+    p = close_loop(bag, tmp_path / "r.json")
+    assert p.returncode == 2, p.stderr
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("close_loop: "), p.stderr
+    assert "Traceback" not in p.stderr
+    assert not (tmp_path / "r.json").exists()
+
+
+@pytest.mark.parametrize("case", ["truncated_90", "random_bytes", "no_tacho"])
+def test_reader_raises_recording_error(tmp_path, case):
+    with pytest.raises(RecordingError):
+        read_recording(make(case, tmp_path))
+
+
+@pytest.mark.parametrize("case", list(REPAIRED))
+def test_repairable_recording_is_repaired_and_said(tmp_path, case):
+    bag = make(case, tmp_path)
+    p = close_loop(bag, tmp_path / "r.json")
+    assert p.returncode == 0, p.stderr
+    r = json.loads((tmp_path / "r.json").read_text())
+    assert any(REPAIRED[case] in n for n in r["notes"]), r["notes"]
+    assert r["effect"] is None  # a nominal machine, glitches and all: nothing to blame
+    assert r["error_before"]["nrmse"] < 0.05
