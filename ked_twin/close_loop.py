@@ -20,7 +20,7 @@ import numpy as np
 
 from .analysis import report as rep
 from .analysis.compare import complete_cycles
-from .analysis.identify import N_GRID, identify, split_cycles
+from .analysis.identify import N_GRID, Identification, identify, split_cycles
 from .analysis.recording import Recording, RecordingError, read_recording
 from .analysis.residual import describe, signature
 from .model.machine import ConfigError, Machine, load_machine
@@ -66,18 +66,21 @@ def _largest_gap(t: np.ndarray, t0: float, t1: float) -> float:
     return float(np.diff(seg).max()) if seg.size > 1 else float("inf")
 
 
-def analyse(bag: str, m: Machine, out: Path, figures: bool = True) -> dict:
-    rec = read_recording(bag)
+SELECTION = ("held-out margin: named only if it removes >= 50 % of the nominal mean-square error "
+             "above the measured cycle-to-cycle noise floor, on evaluated cycles")
+
+
+def analyse_recording(rec: Recording, m: Machine, source: str,
+                      progress=None) -> tuple[Identification, dict, str]:
+    """The whole analysis of a Recording: (identification, report dict, residual summary)."""
     cycles, rpms, notes = measured_cycles(rec, m.R_a)
     notes = rec.notes + notes
     if cycles.shape[0] < 2:
-        raise InputError(f"{bag}: {cycles.shape[0]} whole cycle(s) between tachometer pulses; "
-                         f"need one to fit and one to evaluate")
+        raise InputError(f"{source}: {cycles.shape[0]} whole cycle(s) between tachometer "
+                         f"pulses; need one to fit and one to evaluate")
     data = split_cycles(cycles, rpms)
     t0 = time.perf_counter()
-    ident = identify(m, data)
-    selection = ("held-out margin: named only if it removes >= 50 % of the nominal mean-square "
-                 "error above the measured cycle-to-cycle noise floor, on evaluated cycles")
+    ident = identify(m, data, progress)
     if data.spread > NO_REPEAT_SPREAD and not ident.evaluator_fit.nominal_periodic:
         notes.append(f"the machine does not repeat its cycle at this speed: cycles differ by "
                      f"{100 * data.spread:.1f} % (rms); no effect is blamed for that")
@@ -87,13 +90,19 @@ def analyse(bag: str, m: Machine, out: Path, figures: bool = True) -> dict:
     ev = ident.evaluator_fit
     residual = data.fit_mean - ev.nominal
     sig = signature(residual, data.fit_mean, data.rpm_fit, ev.alpha2, ev.gamma5)
-    report = rep.report_dict(bag, ident, sig, notes, selection)
+    report = rep.report_dict(source, ident, sig, notes, SELECTION)
     report["seconds"] = round(time.perf_counter() - t0, 2)
+    return ident, report, describe(sig)
+
+
+def analyse(bag: str, m: Machine, out: Path, figures: bool = True) -> dict:
+    """close_loop on a bag: report JSON, augmented machine and figures beside `out`."""
+    ident, report, line = analyse_recording(read_recording(bag), m, bag)
     rep.write_json(out, report)
     rep.write_augmented(out.with_name(out.stem + ".machine.yaml"), m, ident)
     if figures:
         rep.write_figures(out.with_name(out.stem), ident)
-    _summary(report, ident, describe(sig))
+    _summary(report, ident, line)
     return report
 
 

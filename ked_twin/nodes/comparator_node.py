@@ -5,6 +5,12 @@ Subscribes (SENSOR_DATA QoS, remappable) to /rocker/accel (Imu) and /camshaft/ta
 publishes per cycle /comparator/cycle_error (labelled Float64MultiArray: t_start, rpm, nrmse,
 rms_error, peak_error of rocker acceleration), /comparator/residual (the cycle's measured,
 twin and residual signals) and a /diagnostics status by NRMSE thresholds.
+
+On demand (std_srvs/Trigger ~/close_loop) it runs close_loop's analysis over the last
+`window_cycles` cycles, in a worker, and publishes the report (/comparator/close_loop, JSON in a
+std_msgs/String), the augmented machine (/comparator/augmented_machine, YAML, transient local;
+also written to `augmented_config_path` when that parameter names a file) and a diagnostic, so a
+running twin can adopt it (sim_node -p machine_config:=...).
 """
 
 from __future__ import annotations
@@ -18,10 +24,13 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile
 from sensor_msgs.msg import Imu, TimeReference
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, String
+from std_srvs.srv import Trigger
 
 from ..analysis.compare import TwinCache, compare_cycle
+from ..analysis.recording import RecordingError, make_recording
 from ..analysis.stream import CycleStream
 from ..model.machine import ConfigError, load_machine
 from . import messages as msgs
@@ -39,6 +48,10 @@ class ComparatorNode(Node):
         P("points_per_cycle", 720, ParameterDescriptor(description="comparison grid per cycle"))
         P("warn_nrmse", 0.2, ParameterDescriptor(description="NRMSE above which: WARN"))
         P("error_nrmse", 0.5, ParameterDescriptor(description="NRMSE above which: ERROR"))
+        P("window_cycles", 10, ParameterDescriptor(description="cycles ~/close_loop analyses",
+                                                   read_only=True))
+        P("augmented_config_path", "", ParameterDescriptor(
+            description="file for the augmented machine ('' = publish only)"))
         g = self.get_parameter
         try:
             self.machine = load_machine(g("machine_config").value or None)
@@ -60,6 +73,13 @@ class ComparatorNode(Node):
         self.pub_err = self.create_publisher(Float64MultiArray, "/comparator/cycle_error", 10)
         self.pub_res = self.create_publisher(Float64MultiArray, "/comparator/residual", 10)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.pub_report = self.create_publisher(String, "/comparator/close_loop", latched)
+        self.pub_machine = self.create_publisher(String, "/comparator/augmented_machine", latched)
+        self.window: deque = deque(maxlen=int(g("window_cycles").value))
+        self._analysing = threading.Lock()
+        self.last_report: dict | None = None
+        self.create_service(Trigger, "~/close_loop", self._on_close_loop)
         # cutting is cheap and stays on the executor; the twin (shooting: ~0.1-0.5 s at a new
         # speed) runs in a worker so the subscriptions keep draining the DDS queues meanwhile
         self._work: queue.Queue = queue.Queue()
@@ -101,6 +121,68 @@ class ComparatorNode(Node):
     def _cut(self) -> None:
         for cycle in self.stream.ready():
             self._work.put(cycle)
+            self.window.append(cycle)
+
+    # --- close_loop over live cycles, on demand -------------------------------------------
+    def _on_close_loop(self, _req, resp):
+        cycles = list(self.window)
+        if len(cycles) < 2:
+            resp.success, resp.message = False, (f"need at least 2 whole cycles, have "
+                                                 f"{len(cycles)}")
+            return resp
+        if not self._analysing.acquire(blocking=False):
+            resp.success, resp.message = False, "an analysis is already running"
+            return resp
+        threading.Thread(target=self._close_loop, args=(cycles,), daemon=True).start()
+        resp.success = True
+        resp.message = (f"analysing the last {len(cycles)} cycles; the report follows on "
+                        f"/comparator/close_loop")
+        return resp
+
+    def _close_loop(self, cycles) -> None:
+        import json
+
+        import yaml
+
+        from ..close_loop import InputError, analyse_recording
+        from ..model.effects import machine_with_effect
+
+        try:
+            t = np.concatenate([c[2] for c in cycles])
+            a = np.concatenate([c[3] for c in cycles]) * self.machine.R_a
+            t, idx = np.unique(t, return_index=True)
+            tacho = np.array([c[0] for c in cycles] + [cycles[-1][1]])
+            rec = make_recording(t, a[idx], tacho, "live window")
+            ident, report, line = analyse_recording(rec, self.machine, "live window",
+                                                    progress=lambda _s: None)
+            self.last_report = report
+            self.pub_report.publish(String(data=json.dumps(report)))
+            aug = machine_with_effect(self.machine,
+                                      ident.chosen.effect if ident.chosen else None)
+            text = yaml.safe_dump(aug.to_dict(), sort_keys=False)
+            self.pub_machine.publish(String(data=text))
+            path = self.get_parameter("augmented_config_path").value
+            if path:
+                with open(path, "w") as f:
+                    f.write(text)
+            eff = report["effect"]
+            self.pub_diag.publish(msgs.diagnostic(
+                "ked_comparator/close_loop", DiagnosticStatus.OK if eff is None
+                else DiagnosticStatus.WARN,
+                f"effect: {eff['name'] if eff else 'none'}", {
+                    "nrmse_before": report["error_before"]["nrmse"],
+                    "nrmse_after": report["error_after"]["nrmse"], "residual": line,
+                    "augmented_config_path": path or "(published only)"},
+                self.get_clock().now().to_msg()))
+            self.get_logger().info(f"close_loop: effect {eff['name'] if eff else 'none'}, "
+                                   f"nrmse {report['error_before']['nrmse']:.3f} -> "
+                                   f"{report['error_after']['nrmse']:.3f}")
+        except (InputError, RecordingError) as e:
+            self.get_logger().warning(f"close_loop not run: {e}")
+        except Exception as e:  # the analysis must never take the comparator down
+            self.get_logger().error(f"close_loop failed: {e}")
+        finally:
+            self._analysing.release()
 
     def _compare_loop(self) -> None:
         while not self._stop.is_set():

@@ -85,3 +85,41 @@ def test_player_refuses_missing_bag(tmp_path):
     _out, err = proc.communicate(timeout=60)
     assert proc.returncode == 2
     assert "no such bag" in err and "Traceback" not in err
+
+
+def test_close_loop_service_on_live_cycles(tmp_path):
+    """~/close_loop (std_srvs/Trigger, what `ros2 service call` sends) over replayed cycles."""
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from std_srvs.srv import Trigger
+
+    from ked_twin.model.effects import Effect
+    from ked_twin.model.machine import load_machine
+
+    from .rosutil import call
+
+    rec = simulate(nominal(), PlantConfig(rpm=302.7, cycles=10, fs=2500.0, seed=2),
+                   Effect("process_load", {"torque": 1.8, "from_deg": 215.0, "to_deg": 262.0}))
+    bag = tmp_path / "load"
+    write_bag(rec, bag)
+    out = tmp_path / "augmented.yaml"
+    with ros_context():
+        comp = ComparatorNode(parameter_overrides=[
+            Parameter("augmented_config_path", value=str(out))])
+        probe = Node("probe")
+        client = probe.create_client(Trigger, "/ked_comparator/close_loop")
+        with spinning(comp, probe):
+            early = call(client, Trigger.Request())
+            assert not early.success and "at least 2" in early.message
+            proc = play(bag)
+            try:
+                wait_for(lambda: comp.cycles_compared >= 9, 60, "the replayed cycles")
+            finally:
+                proc.communicate(timeout=30)
+            r = call(client, Trigger.Request())
+            assert r.success, r.message
+            wait_for(lambda: comp.last_report is not None, 120, "the close_loop report")
+    rep = comp.last_report
+    assert rep["effect"]["name"] == "process_load"
+    assert rep["error_after"]["nrmse"] < 0.5 * rep["error_before"]["nrmse"]
+    assert load_machine(out).extra["effect"]["name"] == "process_load"
