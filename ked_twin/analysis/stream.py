@@ -2,7 +2,8 @@
 
 Samples and pulses arrive separately and in any interleaving; a cycle (t0, t1) between two
 consecutive pulses is handed out once samples cover it entirely. Whatever came before the first
-pulse seen is ignored, so a comparator (re)started mid-stream begins at the next pulse.
+pulse seen is ignored, so a comparator (re)started mid-stream begins at the next pulse; when
+time jumps back (a looping player, a restarted DAQ) the stream starts over the same way.
 Times in s, accelerations as given.
 """
 
@@ -14,15 +15,26 @@ import numpy as np
 
 
 class CycleStream:
-    def __init__(self, margin_samples: int = 4, max_cycle_s: float = 5.0):
+    def __init__(self, margin_samples: int = 4, max_cycle_s: float = 5.0,
+                 jump_back_s: float = 0.5):
         self._t: list[float] = []
         self._a: list[float] = []
         self._pulses: list[float] = []
         self.margin = margin_samples
         self.max_cycle_s = max_cycle_s
         self.rejected = 0  # samples or pulses refused (non-finite, going backwards)
+        self.jump_back_s = jump_back_s
+        self.resyncs = 0   # time jumped back (a looping player, a restarted DAQ): start over
+
+    def _resync(self) -> None:
+        self._t.clear()
+        self._a.clear()
+        self._pulses.clear()
+        self.resyncs += 1
 
     def add_sample(self, t: float, a: float) -> None:
+        if self._t and math.isfinite(t) and t < self._t[-1] - self.jump_back_s:
+            self._resync()
         if not (math.isfinite(t) and math.isfinite(a)) or (self._t and t <= self._t[-1]):
             self.rejected += 1
             return
@@ -30,6 +42,8 @@ class CycleStream:
         self._a.append(a)
 
     def add_pulse(self, t: float) -> None:
+        if self._pulses and math.isfinite(t) and t < self._pulses[-1] - self.jump_back_s:
+            self._pulses.clear()
         if not math.isfinite(t) or (self._pulses and t <= self._pulses[-1]):
             self.rejected += 1
             return

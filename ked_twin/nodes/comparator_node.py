@@ -64,7 +64,7 @@ class ComparatorNode(Node):
         self.received_accel = 0
         self.received_tacho = 0
         self.bad_messages = 0
-        self.results: deque = deque(maxlen=10000)  # the latest comparisons, bounded
+        self.results: deque = deque(maxlen=100)  # the latest comparisons (17 kB each), bounded
         self.cycles_compared = 0
         qos = msgs.sensor_qos()
         self._accel_sub = self.create_subscription(Imu, "/rocker/accel", self._on_accel, qos,

@@ -111,3 +111,36 @@ def test_flywheel_tripled_cuts_speed_oscillation(ros):
         after = swing(probe.cycles[-10:])
     assert 0.08 < before < 0.25
     assert after < before / 2.5
+
+
+def test_burst_of_1000_changes(ros):
+    """1000 SetParameters requests in about a second, valid and not: each answered, the sim ends
+    on the last good value and never takes a bad one."""
+    params, sim, probe = ParamNode(), SimNode(), CycleProbe()
+    taken = []
+    orig = sim.runner.set_speed
+
+    def spy(rpm):
+        taken.append(rpm)
+        orig(rpm)
+
+    sim.runner.set_speed = spy
+    with spinning(params, sim, probe):
+        assert probe.set_client.wait_for_service(timeout_sec=10)
+        wait_for(lambda: sim._fetched, 10, "the sim to reach ked_params")
+        rng = np.random.default_rng(3)
+        futures, good = [], []
+        for k in range(1000):
+            bad = k % 3 == 0
+            v = [math.nan, 900.0, -1.0, math.inf][k % 4] if bad else float(rng.uniform(100, 450))
+            if not bad:
+                good.append(v)
+            req = SetParameters.Request(parameters=[ParamMsg(name="camshaft_speed_rpm",
+                                                             value=value(v))])
+            futures.append((bad, probe.set_client.call_async(req)))
+        wait_for(lambda: all(f.done() for _, f in futures), 60, "1000 answers")
+        for bad, f in futures:
+            assert f.result().results[0].successful != bad
+        wait_for(lambda: taken and taken[-1] == good[-1], 20, "the last good value in the sim")
+    assert all(math.isfinite(v) and 0 < v <= 600 for v in taken)
+    assert params.get_parameter("camshaft_speed_rpm").value == good[-1]

@@ -123,3 +123,13 @@ def test_close_loop_service_on_live_cycles(tmp_path):
     assert rep["effect"]["name"] == "process_load"
     assert rep["error_after"]["nrmse"] < 0.5 * rep["error_before"]["nrmse"]
     assert load_machine(out).extra["effect"]["name"] == "process_load"
+
+
+@pytest.mark.parametrize("case", ["random_bytes", "empty_dir", "truncated_50", "no_storage_sqlite"])
+def test_player_refuses_broken_bags(tmp_path, case):
+    from test.analysis.bad_bags import make
+
+    proc = play(make(case, tmp_path))
+    _out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 2, err
+    assert "Traceback" not in err

@@ -1,0 +1,109 @@
+"""Soak: sim + player (looping a recording) + comparator at real time, for a long while.
+
+    .venv/bin/python scripts/soak.py [--minutes 30] [--bag DIR]   (after: source scripts/env.sh)
+
+Prints once a minute: each process's RSS, the comparator's NRMSE that minute (drift), the sim's
+tachometer phase against the wall clock (drift), and counts of cycles compared. Not a CI test.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+assert os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") == "LOCALHOST", "source scripts/env.sh"
+
+import numpy as np  # noqa: E402
+import rclpy  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from sensor_msgs.msg import TimeReference  # noqa: E402
+from std_msgs.msg import Float64MultiArray  # noqa: E402
+
+from ked_twin.nodes.messages import from_time, read_labelled_array  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def rss_mb(pid: int) -> float:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024
+    return float("nan")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--minutes", type=float, default=30.0)
+    ap.add_argument("--bag", default=str(ROOT / "bags/nominal_160"))
+    a = ap.parse_args()
+    py = sys.executable
+    procs = {
+        "params": subprocess.Popen([py, "-m", "ked_twin.nodes.param_node"],
+                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL),
+        "sim": subprocess.Popen([py, "-m", "ked_twin.nodes.sim_node"],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL),
+        "comparator": subprocess.Popen([py, "-m", "ked_twin.nodes.comparator_node"],
+                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL),
+    }
+    time.sleep(3.0)
+    procs["player"] = subprocess.Popen([py, "-m", "ked_twin.nodes.bag_player", a.bag, "--loop",
+                                        "--wait-for-subscribers", "20"],
+                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    rclpy.init()
+    node = rclpy.create_node("soak_probe")
+    errs: list[float] = []
+    phase: list[float] = []
+    lock = threading.Lock()
+
+    def on_err(m):
+        with lock:
+            errs.append(float(read_labelled_array(m)["nrmse"][0]))
+
+    def on_tacho(m):
+        with lock:
+            phase.append(time.time() - from_time(m.time_ref))
+
+    node.create_subscription(Float64MultiArray, "/comparator/cycle_error", on_err, 100)
+    node.create_subscription(TimeReference, "/twin/camshaft/tacho", on_tacho, 100)
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    threading.Thread(target=ex.spin, daemon=True).start()
+    t0 = time.time()
+    first: dict[str, float] = {}
+    total = 0
+    print(f"soak for {a.minutes:g} min on ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']}", flush=True)
+    try:
+        for minute in range(1, int(a.minutes) + 1):
+            time.sleep(max(0.0, t0 + 60 * minute - time.time()))
+            rss = {k: rss_mb(p.pid) for k, p in procs.items() if p.poll() is None}
+            if minute == 1:
+                first = dict(rss)
+            with lock:
+                e, ph = list(errs), list(phase)
+                errs.clear()
+                phase.clear()
+            total += len(e)
+            growth = {k: 100 * (rss[k] / first[k] - 1) for k in rss if k in first}
+            dead = [k for k, p in procs.items() if p.poll() is not None]
+            print(f"min {minute:3d}: RSS MB " + ", ".join(f"{k} {v:.0f} ({growth[k]:+.1f} %)"
+                                                         for k, v in rss.items())
+                  + f" | cycles compared {len(e)} (total {total}), nrmse mean "
+                  f"{np.mean(e) if e else float('nan'):.4f} | sim tacho lag "
+                  f"{1e3 * np.mean(ph) if ph else float('nan'):.2f} ms"
+                  + (f" | DEAD: {dead}" if dead else ""), flush=True)
+    finally:
+        for p in procs.values():
+            p.terminate()
+        for p in procs.values():
+            p.wait(timeout=10)
+        ex.shutdown()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,45 @@
+"""CycleStream: cycles only when covered, resync on a restart or a looping player; fuzzed."""
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from ked_twin.analysis.stream import CycleStream
+
+
+def feed(stream, t, a, pulses):
+    events = sorted([(x, 0, y) for x, y in zip(t, a, strict=True)] + [(p, 1, 0.0) for p in pulses])
+    out = []
+    for x, kind, y in events:
+        (stream.add_sample(x, y) if kind == 0 else stream.add_pulse(x))
+        out += stream.ready()
+    return out
+
+
+def test_started_mid_cycle_begins_at_next_pulse():
+    t = np.arange(0.37, 3.0, 1e-3)
+    cycles = feed(CycleStream(), t, np.sin(t), [0.0, 0.5, 1.0, 1.5, 2.0, 2.5])
+    assert [(c[0], c[1]) for c in cycles] == [(0.5, 1.0), (1.0, 1.5), (1.5, 2.0), (2.0, 2.5)]
+    for t0, t1, tt, _ in cycles:
+        assert tt[0] <= t0 and tt[-1] >= t1
+
+
+def test_time_jumping_back_resyncs():
+    s = CycleStream()
+    t = np.arange(0.0, 2.05, 1e-3)
+    first = feed(s, t, np.cos(t), [0.1, 0.6, 1.1, 1.6])
+    again = feed(s, t, np.cos(t), [0.1, 0.6, 1.1, 1.6])  # a looping player starts over
+    assert len(first) == len(again) == 3
+    assert s.resyncs == 1
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.floats(allow_nan=True, allow_infinity=True),
+                          st.floats(allow_nan=True, allow_infinity=True),
+                          st.booleans()), max_size=300))
+def test_any_input_never_raises_and_cycles_are_covered(events):
+    s = CycleStream()
+    for x, y, is_pulse in events:
+        (s.add_pulse(x) if is_pulse else s.add_sample(x, y))
+        for t0, t1, t, a in s.ready():
+            assert t0 < t1 and t[0] <= t0 and t[-1] >= t1 and np.isfinite(a).all()

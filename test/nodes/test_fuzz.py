@@ -1,0 +1,65 @@
+"""Message handling and the configuration loader under random input: nothing escapes."""
+
+import pytest
+import yaml
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from rclpy.serialization import serialize_message
+
+from ked_twin.model.machine import DEFAULT_CONFIG, ConfigError, machine_from_dict
+from ked_twin.nodes.comparator_node import ComparatorNode
+from ked_twin.nodes.messages import ImuCdr, TimeReferenceCdr, imu, time_reference
+
+from .rosutil import ros_context
+
+pytestmark = pytest.mark.ros
+
+
+@pytest.fixture(scope="module")
+def comparator():
+    with ros_context():
+        node = ComparatorNode()
+        yield node
+        node.destroy_node()
+
+
+@settings(max_examples=200, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.binary(max_size=400))
+def test_comparator_survives_any_bytes(comparator, raw):
+    comparator._accel(raw)
+    comparator._on_tacho(raw)
+    comparator._cut()
+    assert comparator.received_accel >= 1
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.floats(0, 2e9), st.floats(-1e5, 1e5), st.text(max_size=40))
+def test_cdr_readers_match_rclpy(t, a, frame):
+    ts, x = ImuCdr.parse(serialize_message(imu(t, a, frame)))
+    assert x == a and abs(ts - t) < 1e-6
+    assert abs(TimeReferenceCdr.parse(serialize_message(time_reference(t))) - t) < 1e-6
+
+
+RAW = yaml.safe_load(DEFAULT_CONFIG.read_text())
+leaf = st.one_of(st.none(), st.booleans(), st.integers(-10, 10), st.floats(allow_nan=True),
+                 st.text(max_size=5))
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.sampled_from(sorted(RAW)), st.data())
+def test_config_loader_says_config_error_or_works(section, data):
+    d = yaml.safe_load(DEFAULT_CONFIG.read_text())
+    value = d[section]
+    if isinstance(value, dict) and value:
+        key = data.draw(st.sampled_from(sorted(value)))
+        value[key] = data.draw(leaf)
+    elif isinstance(value, list) and value:
+        i = data.draw(st.integers(0, len(value) - 1))
+        value[i] = data.draw(st.one_of(leaf, st.dictionaries(st.text(max_size=8), leaf)))
+    else:
+        d[section] = data.draw(leaf)
+    try:
+        machine_from_dict(d)
+    except ConfigError as e:
+        assert str(e) and "\n" not in str(e)
