@@ -67,6 +67,8 @@ class CycleStream:
             keep = max(int(np.searchsorted(t, t1)) - self.margin, 0)
             del self._t[:keep]
             del self._a[:keep]
+        if len(self._pulses) == 1 and self._t and self._t[-1] - self._pulses[0] > self.max_cycle_s:
+            self._pulses.clear()  # the tachometer went quiet: that pulse starts no cycle
         if not self._pulses and self._t:
             del self._t[:-self.margin]  # nothing to cut yet: hold only a few samples
             del self._a[:-self.margin]

@@ -7,9 +7,12 @@ import sys
 from collections.abc import Callable
 
 import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
+
+from ..model.machine import ConfigError, Machine, load_machine
 
 
 def run_node(make: Callable[[argparse.Namespace], Node], parser: argparse.ArgumentParser,
@@ -40,3 +43,17 @@ def parser_for(prog: str, description: str) -> argparse.ArgumentParser:
         prog=prog, description=description,
         epilog="ROS arguments go after --ros-args (e.g. -p name:=value, -r from:=to, "
                "--params-file FILE).")
+
+
+def machine_parameter(node: Node) -> Machine:
+    """Declare the read-only `machine_config` parameter and load that machine ('' = nominal).
+
+    A file that cannot be used is one logged line and exit status 2, not a traceback.
+    """
+    node.declare_parameter("machine_config", "", ParameterDescriptor(
+        description="machine YAML ('' = the nominal machine)", read_only=True))
+    try:
+        return load_machine(node.get_parameter("machine_config").value or None)
+    except ConfigError as e:
+        node.get_logger().error(str(e))
+        raise SystemExit(2) from None

@@ -32,9 +32,8 @@ from std_srvs.srv import Trigger
 from ..analysis.compare import TwinCache, compare_cycle
 from ..analysis.recording import RecordingError, make_recording
 from ..analysis.stream import CycleStream
-from ..model.machine import ConfigError, load_machine
 from . import messages as msgs
-from ._cli import parser_for, run_node
+from ._cli import machine_parameter, parser_for, run_node
 
 DRAIN_MAX = 2000  # messages taken per wake-up at most, so timers still get their turn
 
@@ -43,8 +42,6 @@ class ComparatorNode(Node):
     def __init__(self, **node_kwargs) -> None:
         super().__init__("ked_comparator", **node_kwargs)
         P = self.declare_parameter
-        P("machine_config", "", ParameterDescriptor(description="machine YAML ('' = nominal)",
-                                                   read_only=True))
         P("points_per_cycle", 720, ParameterDescriptor(description="comparison grid per cycle"))
         P("warn_nrmse", 0.2, ParameterDescriptor(description="NRMSE above which: WARN"))
         P("error_nrmse", 0.5, ParameterDescriptor(description="NRMSE above which: ERROR"))
@@ -53,11 +50,7 @@ class ComparatorNode(Node):
         P("augmented_config_path", "", ParameterDescriptor(
             description="file for the augmented machine ('' = publish only)"))
         g = self.get_parameter
-        try:
-            self.machine = load_machine(g("machine_config").value or None)
-        except ConfigError as e:
-            self.get_logger().error(str(e))
-            raise
+        self.machine = machine_parameter(self)
         self.n = int(g("points_per_cycle").value)
         self.twins = TwinCache(self.machine)
         self.stream = CycleStream()

@@ -20,8 +20,7 @@ from rcl_interfaces.msg import (
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from ..model.machine import ConfigError, load_machine
-from ._cli import parser_for, run_node
+from ._cli import machine_parameter, parser_for, run_node
 
 RUNTIME = {
     # name: (default, lower bound (open), upper bound (closed), unit)
@@ -68,14 +67,7 @@ def as_double(params: list[Parameter]) -> list[Parameter]:
 class ParamNode(Node):
     def __init__(self, **node_kwargs) -> None:
         super().__init__("ked_params", **node_kwargs)
-        self.declare_parameter("machine_config", "", ParameterDescriptor(
-            description="machine YAML ('' = the nominal machine)", read_only=True))
-        path = self.get_parameter("machine_config").value or None
-        try:
-            m = load_machine(path)
-        except ConfigError as e:
-            self.get_logger().error(str(e))
-            raise
+        m = machine_parameter(self)
         self.add_pre_set_parameters_callback(as_double)
         self.add_on_set_parameters_callback(self._validate)
         for name, (default, *_rest) in RUNTIME.items():

@@ -23,10 +23,9 @@ from std_msgs.msg import Float64MultiArray
 
 from ..model import dynamics as d
 from ..model.integrate import C
-from ..model.machine import ConfigError, load_machine
 from ..model.runner import Runner
 from . import messages as msgs
-from ._cli import parser_for, run_node
+from ._cli import machine_parameter, parser_for, run_node
 from .param_node import RUNTIME, check_runtime
 
 SAMPLE_COLS = ("ddgamma5", "alpha2", "dalpha2", "gamma5", "dgamma5")
@@ -36,8 +35,6 @@ class SimNode(Node):
     def __init__(self, **node_kwargs) -> None:
         super().__init__("ked_sim", **node_kwargs)
         P = self.declare_parameter
-        P("machine_config", "", ParameterDescriptor(description="machine YAML ('' = nominal)",
-                                                   read_only=True))
         P("sample_rate_hz", 2000.0, ParameterDescriptor(description="Hz, published samples"))
         P("points_per_cycle", 720, ParameterDescriptor(description="cam-angle grid of /twin/cycle"))
         P("chunk_s", 0.05, ParameterDescriptor(description="s of model computed at a time"))
@@ -49,11 +46,7 @@ class SimNode(Node):
         P("camshaft_speed_rpm", 160.0, ParameterDescriptor(
             description="rpm at start, until params_node answers", read_only=True))
         g = self.get_parameter
-        try:
-            self.machine = load_machine(g("machine_config").value or None)
-        except ConfigError as e:
-            self.get_logger().error(str(e))
-            raise
+        self.machine = machine_parameter(self)
         self.fs = float(g("sample_rate_hz").value)
         self.n_cycle = int(g("points_per_cycle").value)
         self.chunk = float(g("chunk_s").value)

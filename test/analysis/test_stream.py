@@ -43,3 +43,12 @@ def test_any_input_never_raises_and_cycles_are_covered(events):
         (s.add_pulse(x) if is_pulse else s.add_sample(x, y))
         for t0, t1, t, a in s.ready():
             assert t0 < t1 and t[0] <= t0 and t[-1] >= t1 and np.isfinite(a).all()
+
+
+def test_quiet_tachometer_holds_no_samples():
+    s = CycleStream()
+    s.add_pulse(0.0)
+    for k in range(20000):  # 20 s of samples and no second pulse
+        s.add_sample(k * 1e-3, 1.0)
+        s.ready()
+    assert len(s._t) <= 5000  # at most max_cycle_s worth, not everything
