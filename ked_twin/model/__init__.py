@@ -7,11 +7,22 @@ every source file of this package.
 
 import hashlib
 import os
+import tempfile
 from pathlib import Path
 
 import numba
 
 _sources = sorted(Path(__file__).parent.glob("*.py"))
 _digest = hashlib.sha1(b"".join(p.read_bytes() for p in _sources)).hexdigest()[:12]
-_base = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "ked_twin"
+
+def _cache_base() -> Path:
+    if os.environ.get("XDG_CACHE_HOME"):
+        return Path(os.environ["XDG_CACHE_HOME"])
+    try:
+        return Path.home() / ".cache"
+    except RuntimeError:  # no home directory (some CI runners)
+        return Path(tempfile.gettempdir())
+
+
+_base = _cache_base() / "ked_twin"
 numba.config.CACHE_DIR = str(_base / f"numba-{_digest}")

@@ -4,7 +4,9 @@ Scheme: semi-implicit (symplectic) Euler, i.e. the central difference of the pap
 finite-difference method on positions: v+ = v + dt*(F(q, v) + R)/J, q+ = q + dt*v+. It is
 stable for omega_max*dt < 2; the step is a fraction of the period of the highest natural
 frequency of the simplified linear model (modal.py): dt = 1 / (STEPS_PER_PERIOD * f_max), then
-shortened so a cycle holds a whole number of steps.
+shortened so a cycle holds a whole number of steps. The dampers see the velocity at t_n
+(the half-step velocity plus half a step of the last acceleration), which makes the viscous
+part second order.
 
 Friction (Coulomb on J1..J4, traverse friction in the belt backlashes, the process-load hook)
 is resolved as the set-valued law it is, implicitly in the new velocity: each friction torque
