@@ -10,6 +10,7 @@ from rclpy.node import Node
 
 from ._cli import parser_for, run_node
 from .bag_player import message_class
+from .messages import sensor_qos
 
 DEFAULT_TOPICS = {
     "/twin/rocker/accel": "sensor_msgs/msg/Imu",
@@ -36,8 +37,11 @@ class RecorderNode(Node):
         self.count = 0
         for topic, typ in topics.items():
             conn = self.writer.add_connection(topic, typ, typestore=ts)
+            # best effort matches reliable and best-effort publishers alike (the twin's
+            # accelerometer is best effort, as a real sensor's is)
             self.create_subscription(message_class(typ), topic,
-                                     lambda raw, c=conn: self._write(c, raw), 1000, raw=True)
+                                     lambda raw, c=conn: self._write(c, raw),
+                                     sensor_qos(1000), raw=True)
 
     def _write(self, conn, raw: bytes) -> None:
         self.writer.write(conn, self.get_clock().now().nanoseconds, raw)
