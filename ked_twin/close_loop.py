@@ -79,6 +79,10 @@ def analyse_recording(rec: Recording, m: Machine, source: str,
         raise InputError(f"{source}: {cycles.shape[0]} whole cycle(s) between tachometer "
                          f"pulses; need one to fit and one to evaluate")
     data = split_cycles(cycles, rpms)
+    if abs(data.rpm_eval / data.rpm_fit - 1) > 0.02:
+        notes.append(f"the speed changed during the recording ({data.rpm_fit:.1f} rpm on fitted "
+                     f"cycles, {data.rpm_eval:.1f} on evaluated): each part is compared with the "
+                     f"twin at its own speed")
     t0 = time.perf_counter()
     ident = identify(m, data, progress)
     if data.spread > NO_REPEAT_SPREAD and not ident.evaluator_fit.nominal_periodic:

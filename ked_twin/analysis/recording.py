@@ -106,6 +106,13 @@ def make_recording(t: np.ndarray, a: np.ndarray, tacho: np.ndarray, source: str 
         notes.append(f"dropped {int(dup.sum())} samples with duplicated stamps")
     keep = ~(back | dup)
     t, a = t[keep], a[keep]
+    if t.size > 32:
+        dts = np.diff(t)
+        n = dts.size // 2
+        a_dt, b_dt = float(np.median(dts[:n])), float(np.median(dts[n:]))
+        if abs(a_dt / b_dt - 1) > 0.2:
+            notes.append(f"the sample rate changes during the recording ({1 / a_dt:.0f} -> "
+                         f"{1 / b_dt:.0f} Hz): samples are used at their own stamps")
     tacho = np.unique(tacho[np.isfinite(tacho)])
     if tacho.size == 0:
         raise RecordingError(f"{source}: no tachometer pulses")

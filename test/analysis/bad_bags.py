@@ -67,6 +67,20 @@ def make(case: str, where: Path, seed: int = 1) -> Path:
         rec.t[100:200] = rec.t[100]
     elif case == "missing_pulse":
         rec.tacho = np.delete(rec.tacho, 2)
+    elif case == "extra_pulse":
+        rec.tacho = np.sort(np.append(rec.tacho, 0.5 * (rec.tacho[1] + rec.tacho[2])))
+    elif case == "tacho_jitter":
+        rec.tacho = rec.tacho + rng.normal(0.0, 2e-4, rec.tacho.size)
+    elif case == "daq_rate_change":
+        half = rec.t.size // 2
+        keep = np.concatenate([np.ones(half, bool), np.arange(rec.t.size - half) % 2 == 0])
+        rec.t, rec.a_t = rec.t[keep], rec.a_t[keep]
+    elif case == "speed_change":
+        later = simulate(nominal(), PlantConfig(rpm=330.0, cycles=5, fs=2500.0, seed=seed + 1))
+        shift = rec.t[-1] + 1.0 / 2500.0 - later.t[0]
+        rec = Recording(np.concatenate([rec.t, later.t + shift]),
+                        np.concatenate([rec.a_t, later.a_t]),
+                        np.concatenate([rec.tacho, later.tacho + shift]), rec.source)
     elif case == "too_short":
         keep = rec.t < rec.tacho[1] + 0.01
         rec.t, rec.a_t = rec.t[keep], rec.a_t[keep]

@@ -14,7 +14,9 @@ FATAL = ["missing", "empty_dir", "random_bytes", "no_storage", "no_storage_sqlit
          "truncated_10", "truncated_50", "truncated_90", "truncated_50_sqlite", "no_tacho",
          "too_short"]
 REPAIRED = {"nan_samples": "non-finite or absurd", "stamps_backwards": "went backwards",
-            "duplicated_stamps": "duplicated stamps", "missing_pulse": "tachometer glitch"}
+            "duplicated_stamps": "duplicated stamps", "missing_pulse": "tachometer glitch",
+            "extra_pulse": "tachometer glitch", "daq_rate_change": "sample rate changes",
+            "speed_change": "speed changed", "tacho_jitter": None}
 
 
 def close_loop(bag, out):
@@ -45,6 +47,10 @@ def test_repairable_recording_is_repaired_and_said(tmp_path, case):
     p = close_loop(bag, tmp_path / "r.json")
     assert p.returncode == 0, p.stderr
     r = json.loads((tmp_path / "r.json").read_text())
-    assert any(REPAIRED[case] in n for n in r["notes"]), r["notes"]
+    if REPAIRED[case]:
+        assert any(REPAIRED[case] in n for n in r["notes"]), r["notes"]
     assert r["effect"] is None  # a nominal machine, glitches and all: nothing to blame
-    assert r["error_before"]["nrmse"] < 0.05
+    # half the DAQ rate (1250 Hz) loses the 100-200 Hz ringing to interpolation, and 0.2 ms of
+    # tachometer jitter moves each cycle's start: the error grows, nothing is blamed for it
+    bound = 0.1 if case in ("daq_rate_change", "tacho_jitter") else 0.05
+    assert r["error_before"]["nrmse"] < bound
