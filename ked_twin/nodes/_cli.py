@@ -7,7 +7,8 @@ import sys
 from collections.abc import Callable
 
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
@@ -30,6 +31,9 @@ def run_node(make: Callable[[argparse.Namespace], Node], parser: argparse.Argume
         pass
     except SystemExit as e:
         code = int(e.code or 0)
+    except ParameterException as e:  # a start-up value the descriptors refuse: say it, exit 2
+        print(f"{parser.prog}: {str(e).splitlines()[0]}", file=sys.stderr)
+        code = 2
     finally:
         if node is not None:
             code = getattr(node, "exit_code", code)
@@ -57,3 +61,14 @@ def machine_parameter(node: Node) -> Machine:
     except ConfigError as e:
         node.get_logger().error(str(e))
         raise SystemExit(2) from None
+
+
+def startup(description: str, lo: float, hi: float) -> ParameterDescriptor:
+    """A read-only parameter read once at start, its range enforced by the middleware."""
+    if isinstance(lo, int) and isinstance(hi, int):
+        return ParameterDescriptor(description=description, read_only=True,
+                                   integer_range=[IntegerRange(from_value=lo, to_value=hi,
+                                                               step=1)])
+    return ParameterDescriptor(description=description, read_only=True,
+                               floating_point_range=[FloatingPointRange(
+                                   from_value=float(lo), to_value=float(hi), step=0.0)])

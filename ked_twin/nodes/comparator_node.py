@@ -22,7 +22,7 @@ from collections import deque
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from sensor_msgs.msg import Imu, TimeReference
@@ -33,7 +33,7 @@ from ..analysis.compare import TwinCache, compare_cycle
 from ..analysis.recording import RecordingError, make_recording
 from ..analysis.stream import CycleStream
 from . import messages as msgs
-from ._cli import machine_parameter, parser_for, run_node
+from ._cli import machine_parameter, parser_for, run_node, startup
 
 DRAIN_MAX = 2000  # messages taken per wake-up at most, so timers still get their turn
 
@@ -42,11 +42,14 @@ class ComparatorNode(Node):
     def __init__(self, **node_kwargs) -> None:
         super().__init__("ked_comparator", **node_kwargs)
         P = self.declare_parameter
-        P("points_per_cycle", 720, ParameterDescriptor(description="comparison grid per cycle"))
-        P("warn_nrmse", 0.2, ParameterDescriptor(description="NRMSE above which: WARN"))
-        P("error_nrmse", 0.5, ParameterDescriptor(description="NRMSE above which: ERROR"))
-        P("window_cycles", 10, ParameterDescriptor(description="cycles ~/close_loop analyses",
-                                                   read_only=True))
+        P("points_per_cycle", 720, startup("comparison grid per cycle", 16, 100000))
+        P("warn_nrmse", 0.2, ParameterDescriptor(
+            description="NRMSE above which: WARN",
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=100.0, step=0.0)]))
+        P("error_nrmse", 0.5, ParameterDescriptor(
+            description="NRMSE above which: ERROR",
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=100.0, step=0.0)]))
+        P("window_cycles", 10, startup("cycles ~/close_loop analyses", 2, 1000))
         P("augmented_config_path", "", ParameterDescriptor(
             description="file for the augmented machine ('' = publish only)"))
         g = self.get_parameter

@@ -25,7 +25,7 @@ from ..model import dynamics as d
 from ..model.integrate import C
 from ..model.runner import Runner
 from . import messages as msgs
-from ._cli import machine_parameter, parser_for, run_node
+from ._cli import machine_parameter, parser_for, run_node, startup
 from .param_node import RUNTIME, check_runtime
 
 SAMPLE_COLS = ("ddgamma5", "alpha2", "dalpha2", "gamma5", "dgamma5")
@@ -35,12 +35,12 @@ class SimNode(Node):
     def __init__(self, **node_kwargs) -> None:
         super().__init__("ked_sim", **node_kwargs)
         P = self.declare_parameter
-        P("sample_rate_hz", 2000.0, ParameterDescriptor(description="Hz, published samples"))
-        P("points_per_cycle", 720, ParameterDescriptor(description="cam-angle grid of /twin/cycle"))
-        P("chunk_s", 0.05, ParameterDescriptor(description="s of model computed at a time"))
-        P("lead_s", 0.1, ParameterDescriptor(description="s computed ahead of the clock"))
-        P("publish_period_s", 0.0005, ParameterDescriptor(description="s between publish ticks"))
-        P("speed_ramp_rpm_per_s", 200.0, ParameterDescriptor(description="rpm/s, drive ramp"))
+        P("sample_rate_hz", 2000.0, startup("Hz, published samples", 1.0, 50000.0))
+        P("points_per_cycle", 720, startup("cam-angle grid of /twin/cycle", 16, 100000))
+        P("chunk_s", 0.05, startup("s of model computed at a time", 0.001, 1.0))
+        P("lead_s", 0.1, startup("s computed ahead of the clock", 0.0, 5.0))
+        P("publish_period_s", 0.0005, startup("s between publish ticks", 1e-4, 0.1))
+        P("speed_ramp_rpm_per_s", 200.0, startup("rpm/s, the drive's ramp", 1.0, 1e5))
         P("params_node", "/ked_params", ParameterDescriptor(description="owner of the runtime "
                                                                         "parameters"))
         P("camshaft_speed_rpm", 160.0, ParameterDescriptor(
