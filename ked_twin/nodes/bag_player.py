@@ -9,6 +9,8 @@ A publishing thread keeps the timing; the executor only serves ROS.
 from __future__ import annotations
 
 import importlib
+import os
+import re
 import sys
 import threading
 import time
@@ -26,12 +28,32 @@ class BagError(RuntimeError):
     """A bag the player cannot replay; one line."""
 
 
+_MSGTYPE = re.compile(r"^([a-z][a-z0-9_]*)/msg/([A-Z][A-Za-z0-9]*)$")
+
+
+def _interface_packages() -> set[str]:
+    """ROS interface packages installed here (ament index of AMENT_PREFIX_PATH and sys.prefix)."""
+    prefixes = [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+    found: set[str] = set()
+    for prefix in [*prefixes, sys.prefix]:
+        d = Path(prefix) / "share" / "ament_index" / "resource_index" / "rosidl_interfaces"
+        if d.is_dir():
+            found.update(f.name for f in d.iterdir())
+    return found
+
+
 def message_class(msgtype: str):
-    """'sensor_msgs/msg/Imu' -> the rclpy message class."""
+    """'sensor_msgs/msg/Imu' -> the rclpy message class.
+
+    A bag names its own types: only a well-formed name of an installed ROS interface package is
+    imported, so a recording cannot make the player import (run) arbitrary modules.
+    """
+    m = _MSGTYPE.match(msgtype)
+    if m is None or m.group(1) not in _interface_packages():
+        raise BagError(f"message type {msgtype!r} is not an installed ROS message type")
     try:
-        pkg, kind, name = msgtype.split("/")
-        return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
-    except (ValueError, ImportError, AttributeError):
+        return getattr(importlib.import_module(f"{m.group(1)}.msg"), m.group(2))
+    except (ImportError, AttributeError):
         raise BagError(f"message type {msgtype!r} is not available here") from None
 
 

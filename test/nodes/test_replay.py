@@ -133,3 +133,13 @@ def test_player_refuses_broken_bags(tmp_path, case):
     _out, err = proc.communicate(timeout=60)
     assert proc.returncode == 2, err
     assert "Traceback" not in err
+
+
+@pytest.mark.parametrize("msgtype", ["antigravity/msg/Fly", "os/path/join", "../../etc/msg/X",
+                                     "sensor_msgs/msg/NoSuchThing"])
+def test_recording_cannot_name_arbitrary_modules(msgtype):
+    from ked_twin.nodes.bag_player import BagError, message_class
+
+    with pytest.raises(BagError):
+        message_class(msgtype)
+    assert message_class("sensor_msgs/msg/Imu").__name__ == "Imu"
