@@ -31,17 +31,20 @@ def main() -> None:
     fig, axes = plt.subplots(2, 2, figsize=(12, 7))
     for ax, rpm, fig_no in ((axes[0, 0], 160.0, 5), (axes[0, 1], 400.0, 6)):
         ss = steady_state(m, rpm)
-        tau, acc = align_to_tacho(ss.cycle, rpm)
+        tau, rows, _ = align_to_tacho(ss.cycle, rpm)
+        acc = rows[:, C["ddgamma5"]]
         ax.plot(tau, theory(m, rpm, tau), color="0.6", lw=1, label="rigid mechanism (cam law)")
         ax.plot(tau, acc, color="C3", lw=1, label="5-DOF model")
         ax.set_title(f"rocker acceleration, one cycle at {rpm:.0f} rpm (cf. Fig. {fig_no})")
     ss = steady_state(m.with_(rigid_drive=True), 160.0)
-    tau, acc = align_to_tacho(ss.cycle, 160.0)
+    tau, rows, _ = align_to_tacho(ss.cycle, 160.0)
+    acc = rows[:, C["ddgamma5"]]
     axes[1, 0].plot(tau, theory(m, 160.0, tau), color="0.6", lw=1, label="rigid mechanism")
     axes[1, 0].plot(tau, acc, color="C0", lw=1, label="3-DOF, rigid drive")
     axes[1, 0].set_title("3-DOF model with the camshaft at nominal speed (cf. Fig. 8)")
     ss = steady_state(m.with_(g3=0.002), 400.0)
-    tau, acc = align_to_tacho(ss.cycle, 400.0)
+    tau, rows, _ = align_to_tacho(ss.cycle, 400.0)
+    acc = rows[:, C["ddgamma5"]]
     axes[1, 1].plot(tau, acc, color="C1", lw=1, label="g3 = 0.002 rad")
     axes[1, 1].set_title("cam-roller backlash at 400 rpm (cf. Fig. 9)")
     for ax in axes.ravel():

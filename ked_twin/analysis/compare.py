@@ -39,17 +39,20 @@ class TwinCycle:
         return np.interp(np.mod(tau, self.period), self.tau, self.ddgamma5, period=self.period)
 
 
-def align_to_tacho(rec: np.ndarray, rpm: float) -> tuple[np.ndarray, np.ndarray]:
-    """Rotate a recorded cycle (rows of integrate.COLS, from t = 0) to start at alpha2 = 0."""
+def align_to_tacho(rec: np.ndarray, rpm: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rotate a recorded cycle (rows of integrate.COLS, from t = 0) to start at alpha2 = 0.
+
+    Returns (tau, rows, cam): time from the tachometer instant (s, increasing in [0, T)), the
+    rows in that order, and the camshaft angle from the tachometer instant (rad, in [0, 2*pi)).
+    """
     T = 60.0 / rpm
     t = rec[:, C["t"]] - rec[0, C["t"]]
     a2 = rec[:, C["alpha2"]]
-    k = math.ceil(a2[0] / TWO_PI)
-    target = k * TWO_PI
+    target = math.ceil(a2[0] / TWO_PI) * TWO_PI
     t_c = float(np.interp(target, a2, t)) if a2[-1] >= target else 0.0
     tau = np.mod(t - t_c, T)
     order = np.argsort(tau)
-    return tau[order], rec[order, C["ddgamma5"]]
+    return tau[order], rec[order], np.mod(a2[order] - target, TWO_PI)
 
 
 def twin_cycle(m: Machine, rpm: float, p: np.ndarray | None = None,
@@ -62,8 +65,9 @@ def twin_cycle(m: Machine, rpm: float, p: np.ndarray | None = None,
     if p is None and tab is None:
         m, p, tab = effects.apply(m, rpm, effects.from_machine(m))
     ss = steady_state(m, rpm, p=p, tab=tab)
-    tau, acc = align_to_tacho(ss.cycle, rpm)
-    return TwinCycle(rpm=rpm, tau=tau, ddgamma5=acc, periodic=ss.periodic, change=ss.change)
+    tau, rows, _ = align_to_tacho(ss.cycle, rpm)
+    return TwinCycle(rpm=rpm, tau=tau, ddgamma5=rows[:, C["ddgamma5"]], periodic=ss.periodic,
+                     change=ss.change)
 
 
 class TwinCache:

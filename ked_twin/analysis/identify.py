@@ -28,7 +28,7 @@ from ..model import effects
 from ..model.effects import Effect
 from ..model.integrate import C, steady_state
 from ..model.machine import Machine
-from .compare import TWO_PI
+from .compare import TWO_PI, align_to_tacho
 
 N_GRID = 720
 
@@ -72,16 +72,12 @@ class Evaluator:
         self.nominal, self.gamma5, self.alpha2 = self._cycle(ss.cycle)
 
     def _cycle(self, rec: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Columns of a recorded cycle on n uniform instants from the tachometer instant."""
+        """(ddgamma5, gamma5, cam angle) of a recorded cycle on n instants from the pulse."""
         T = 60.0 / self.rpm
-        t = rec[:, C["t"]] - rec[0, C["t"]]
-        a2 = rec[:, C["alpha2"]]
-        target = math.ceil(a2[0] / TWO_PI) * TWO_PI
-        t_c = float(np.interp(target, a2, t)) if a2[-1] >= target else 0.0
-        tau = (t_c + np.arange(self.n) * T / self.n) % T
-        cols = [np.interp(tau, t, rec[:, C[c]], period=T) for c in ("ddgamma5", "gamma5")]
-        a2g = np.interp(tau, t, np.unwrap(a2)) - target
-        return cols[0], cols[1], np.mod(a2g, TWO_PI)
+        tau, rows, cam = align_to_tacho(rec, self.rpm)
+        grid = np.arange(self.n) * T / self.n
+        acc, g5 = (np.interp(grid, tau, rows[:, C[c]], period=T) for c in ("ddgamma5", "gamma5"))
+        return acc, g5, np.interp(grid, tau, cam)
 
     def predict(self, effect: Effect | None) -> np.ndarray:
         """Model rocker acceleration as the accelerometer would report it / R_a (rad/s^2)."""

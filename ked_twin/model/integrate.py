@@ -1,4 +1,4 @@
-"""The finite-difference stepper, steady state by shooting, sampling per time and per cam angle.
+"""The finite-difference stepper, steady state by shooting, batch runs.
 
 Scheme: semi-implicit (symplectic) Euler, i.e. the central difference of the paper's
 finite-difference method on positions: v+ = v + dt*(F(q, v) + R)/J, q+ = q + dt*v+. It is
@@ -312,18 +312,6 @@ class SteadyState:
     def cycle(self) -> np.ndarray:
         """The last recorded cycle, every step, rows of COLS."""
         return self.cycles[-1]
-
-    def per_angle(self, n: int = 720, col: str = "ddgamma5", cycle: int = -1) -> np.ndarray:
-        """A column of the cycle on n points of camshaft angle alpha2 in [0, 2*pi)."""
-        return per_angle(self.cycles[cycle], n, col)
-
-
-def per_angle(rec: np.ndarray, n: int, col: str) -> np.ndarray:
-    """Resample a recorded cycle onto n uniform camshaft angles (alpha2 from the cycle start)."""
-    a2 = rec[:, C["alpha2"]]
-    a2 = a2 - TWO_PI * math.floor(a2[0] / TWO_PI + 0.5)
-    grid = np.arange(n) * (TWO_PI / n)
-    return np.interp(grid, a2, rec[:, C[col]], period=None)
 
 
 def _cycle_map(sim: Sim, x: np.ndarray, n: int) -> np.ndarray:

@@ -101,16 +101,19 @@ class Runner:
         self.t += span
         return rows, self._cut(rows)
 
-    def _cut(self, rows: np.ndarray) -> list[CycleRecord]:
-        """Cycles completed in these rows: alpha2 crossing 2*pi*k (the tachometer instant)."""
+    @staticmethod
+    def _crossings(rows: np.ndarray) -> list[tuple[int, float]]:
+        """(row index before, instant) of each alpha2 crossing of 2*pi*k in these rows."""
         a2 = rows[:, C["alpha2"]]
         k = np.floor(a2 / TWO_PI)
-        idx = np.nonzero(np.diff(k) > 0)[0]
+        return [(int(i), float(np.interp(k[i + 1] * TWO_PI, a2[i:i + 2], rows[i:i + 2, 0])))
+                for i in np.nonzero(np.diff(k) > 0)[0]]
+
+    def _cut(self, rows: np.ndarray) -> list[CycleRecord]:
+        """Cycles completed in these rows: alpha2 crossing 2*pi*k (the tachometer instant)."""
         out = []
         start = 0
-        for i in idx:
-            target = k[i + 1] * TWO_PI
-            tc = float(np.interp(target, a2[i:i + 2], rows[i:i + 2, 0]))
+        for i, tc in self._crossings(rows):
             self._cycle_rows.append(rows[start:i + 1])
             if self._cycle_t0 is not None:
                 out.append(CycleRecord(self._cycle_t0, tc, np.concatenate(self._cycle_rows)))
@@ -122,7 +125,4 @@ class Runner:
 
     def tacho_instants(self, rows: np.ndarray) -> np.ndarray:
         """Instants (s) in these rows where alpha2 crosses 2*pi*k."""
-        a2 = rows[:, C["alpha2"]]
-        k = np.floor(a2 / TWO_PI)
-        idx = np.nonzero(np.diff(k) > 0)[0]
-        return np.array([np.interp(k[i + 1] * TWO_PI, a2[i:i + 2], rows[i:i + 2, 0]) for i in idx])
+        return np.array([tc for _, tc in self._crossings(rows)])

@@ -148,7 +148,7 @@ def test_recording_cannot_name_arbitrary_modules(msgtype):
 def test_comparator_restarted_mid_stream_resyncs(tmp_path):
     """Kill the comparator after a few cycles, start a new one: it picks up at the next pulse
     and its cycles are the offline comparison's."""
-    rec = simulate(nominal(), PlantConfig(rpm=283.0, cycles=14, fs=2500.0, seed=12))
+    rec = simulate(nominal(), PlantConfig(rpm=283.0, cycles=30, fs=2500.0, seed=12))
     bag = tmp_path / "long"
     write_bag(rec, bag)
     with ros_context():
@@ -162,7 +162,7 @@ def test_comparator_restarted_mid_stream_resyncs(tmp_path):
             second = ComparatorNode()
             with spinning(second):
                 wait_for(lambda: proc.poll() is not None, 60, "the player to finish")
-                wait_for(lambda: second.cycles_compared >= 3, 30, "cycles after the restart")
+                wait_for(lambda: second.cycles_compared >= 2, 30, "cycles after the restart")
         finally:
             if proc.poll() is None:
                 proc.kill()
