@@ -146,29 +146,25 @@ def test_recording_cannot_name_arbitrary_modules(msgtype):
 
 
 def test_comparator_restarted_mid_stream_resyncs(tmp_path):
-    """Kill the comparator after a few cycles, start a new one: it picks up at the next pulse
-    and its cycles are the offline comparison's."""
-    rec = simulate(nominal(), PlantConfig(rpm=283.0, cycles=30, fs=2500.0, seed=12))
+    """Kill the comparator after a few cycles, start a new one: it picks up at a pulse and its
+    cycles are the offline comparison's. The player loops, so no timing depends on the bag's
+    length (a loop restart is itself a jump back the comparator resyncs on)."""
+    rec = simulate(nominal(), PlantConfig(rpm=283.0, cycles=12, fs=2500.0, seed=12))
     bag = tmp_path / "long"
     write_bag(rec, bag)
     with ros_context():
         first = ComparatorNode()
         expected = {round(c.t_start, 6): c for c in offline(bag, TwinCache(first.machine))}
-        proc = play(bag)
+        proc = play(bag, "--loop")
         try:
             with spinning(first):
                 wait_for(lambda: first.cycles_compared >= 3, 60, "three cycles before the kill")
-            last_first = first.results[-1].t_start
             second = ComparatorNode()
             with spinning(second):
-                wait_for(lambda: proc.poll() is not None, 60, "the player to finish")
-                wait_for(lambda: second.cycles_compared >= 2, 30, "cycles after the restart")
+                wait_for(lambda: second.cycles_compared >= 3, 60, "cycles after the restart")
         finally:
-            if proc.poll() is None:
-                proc.kill()
-    got = list(second.results)
-    assert got[0].t_start > last_first
-    assert got[0].t_start in [c.t_start for c in expected.values()]  # starts at a pulse
-    for g in got:
-        e = expected[round(g.t_start, 6)]
+            proc.kill()
+            proc.communicate(timeout=10)
+    for g in list(second.results):
+        e = expected[round(g.t_start, 6)]  # every cycle starts at a recorded pulse
         assert g.nrmse == pytest.approx(e.nrmse, rel=1e-9)
