@@ -4,7 +4,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY="${PYTHON:-python3}"
-stamp_src=$(cat requirements.txt requirements-dev.txt setup.py setup.cfg package.xml | sha256sum | cut -d' ' -f1)
+stamp_src=$(cat requirements.txt requirements-dev.txt setup.py setup.cfg package.xml scripts/setup.sh | sha256sum | cut -d' ' -f1)
 if [ -x .venv/bin/python ] && [ "$(cat .venv/.ked_twin_stamp 2>/dev/null)" = "$stamp_src" ]; then
   exit 0
 fi
@@ -15,6 +15,11 @@ pip_quiet() {  # pip's own warnings about this machine's mirror locations are no
 }
 pip_quiet -r requirements-dev.txt
 pip_quiet --no-deps --no-build-isolation -e .
+# setup.cfg puts executables in lib/ked_twin (where `ros2 run` looks); the README promises them
+# in .venv/bin too
+for exe in .venv/lib/ked_twin/*; do
+  [ -e "$exe" ] && ln -sf "../lib/ked_twin/$(basename "$exe")" ".venv/bin/$(basename "$exe")"
+done
 # compile the numba kernels once, into their on-disk cache
 .venv/bin/python -c "import ked_twin.model.integrate as i, ked_twin.model.machine as m; i.steady_state(m.nominal(), 160.0, max_newton=0)" >&2
 echo "$stamp_src" > .venv/.ked_twin_stamp

@@ -57,3 +57,12 @@ def test_package_xml_declares_runtime_deps():
     assert {"rclpy", "std_msgs", "sensor_msgs", "diagnostic_msgs", "rosgraph_msgs",
             "python3-numpy", "python3-scipy", "rosbags"} <= deps
     assert root.find("export/build_type").text == "ament_python"
+
+
+@pytest.mark.parametrize("exe", EXECUTABLES)
+def test_venv_bin_has_every_executable(exe):
+    """INTERFACE.md: after the README's set-up, each executable runs as .venv/bin/<name>."""
+    path = Path(sys.executable).parent / exe
+    assert path.exists(), f"{path} missing: scripts/setup.sh links lib/ked_twin into bin"
+    p = subprocess.run([str(path), "--help"], capture_output=True, text=True, timeout=60)
+    assert p.returncode == 0 and "usage:" in p.stdout
