@@ -169,11 +169,9 @@ def _coordinate(ev: Evaluator, target: np.ndarray, name: str, params: dict[str, 
     return p
 
 
-def _linear(ev: Evaluator, target: np.ndarray, make: Callable[[float], Effect],
-            probe: float) -> tuple[float, np.ndarray]:
-    """Sensitivity of the model to an effect of size `probe`, per unit size: (unit, response)."""
-    s = (ev.predict(make(probe)) - ev.nominal) / probe
-    return probe, s
+def _linear(ev: Evaluator, make: Callable[[float], Effect], probe: float) -> np.ndarray:
+    """Response of the model to an effect of size `probe`, per unit size."""
+    return (ev.predict(make(probe)) - ev.nominal) / probe
 
 
 def _lsq(cols: list[np.ndarray], r: np.ndarray) -> tuple[np.ndarray, float]:
@@ -201,12 +199,12 @@ def fit_scalar(ev, target, name, pname, lo, hi, log=True, n_grid=8):
     return {pname: float(v if cost(v) <= costs[i] else grid[i])}
 
 
-def fit_phase_pair(ev, target, name, size_name, make, probe, size_hi, extra=None):
+def fit_phase_pair(ev, target, size_name, make, probe, size_hi, extra=None):
     """Effects of the form size*sin(x + phase): linear in (size cos phase, size sin phase)."""
     extra = extra or {}
     r = target - ev.nominal
-    _, s0 = _linear(ev, target, lambda a: make(a, 0.0), probe)
-    _, s90 = _linear(ev, target, lambda a: make(a, math.pi / 2), probe)
+    s0 = _linear(ev, lambda a: make(a, 0.0), probe)
+    s90 = _linear(ev, lambda a: make(a, math.pi / 2), probe)
     (u, w), sse = _lsq([s0, s90], r)
     size = float(min(math.hypot(u, w), size_hi))
     phase = float(math.atan2(w, u) % TWO_PI)
@@ -218,7 +216,7 @@ def fit_ripple(ev, target):
     for order in range(1, 13):
         def make(a, ph, order=order):
             return Effect("input_speed_ripple", {"amplitude": a, "order": order, "phase": ph})
-        p, sse = fit_phase_pair(ev, target, "input_speed_ripple", "amplitude", make, 3e-3, 2e-2,
+        p, sse = fit_phase_pair(ev, target, "amplitude", make, 3e-3, 2e-2,
                                 {"order": order})
         best.append((sse, p))
     best.sort(key=lambda b: b[0])
@@ -235,7 +233,7 @@ def fit_ripple(ev, target):
 def fit_unbalance(ev, target):
     def make(t, ph):
         return Effect("rocker_unbalance", {"torque": t, "phase": ph})
-    p, _ = fit_phase_pair(ev, target, "rocker_unbalance", "torque", make, 0.3, 5.0)
+    p, _ = fit_phase_pair(ev, target, "torque", make, 0.3, 5.0)
     q = _refine(ev, target, "rocker_unbalance", ["torque", "phase"], [p["torque"], p["phase"]],
                 [0.0, p["phase"] - math.pi], [5.0, p["phase"] + math.pi], {}, max_nfev=20)
     t, ph = q["torque"], q["phase"]
@@ -256,8 +254,7 @@ def _window_grid(ev, target, name, pnames, size_name, probe, windows, size_hi):
     best = None
     for a, b in windows:
         fixed = dict(zip(pnames, (a, b), strict=True))
-        _, s = _linear(ev, target, lambda v, fixed=fixed: Effect(name, {size_name: v, **fixed}),
-                       probe)
+        s = _linear(ev, lambda v, fixed=fixed: Effect(name, {size_name: v, **fixed}), probe)
         (c,), sse = _lsq([s], r)
         if best is None or sse < best[0]:
             best = (sse, {size_name: float(np.clip(c, -size_hi, size_hi)), **fixed})
@@ -327,9 +324,8 @@ def fit_meshing(ev, target):
     for element in (1, 2, 4):
         for teeth in range(10, 61):
             fixed = {"teeth": teeth, "element": element}
-            _, s = _linear(ev, target, lambda a, fixed=fixed: Effect("belt_meshing",
-                                                                    {"amplitude": a, **fixed}),
-                           1e-4)
+            s = _linear(ev, lambda a, fixed=fixed: Effect("belt_meshing",
+                                                          {"amplitude": a, **fixed}), 1e-4)
             (c,), sse = _lsq([s], r)
             if best is None or sse < best[0]:
                 best = (sse, {"amplitude": float(c), **fixed})

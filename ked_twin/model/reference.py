@@ -11,7 +11,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from .dynamics import rhs_regularized
-from .integrate import COLS, NCOL, C, Sim
+from .integrate import NCOL, C, Sim
 
 V_S = 1e-3  # rad/s
 
@@ -42,5 +42,3 @@ def run_reference(sim: Sim, t_end: float, t_eval: np.ndarray | None = None, v_s:
     sim.set_state(sol.y[:, -1], float(sol.t[-1]))
     return out
 
-
-__all__ = ["COLS", "V_S", "run_reference"]

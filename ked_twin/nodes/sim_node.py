@@ -70,7 +70,6 @@ class SimNode(Node):
         self._late: list[float] = []
         self._published = 0
         self.cycles_published = 0
-        self.last_cycle: dict[str, np.ndarray] | None = None
 
         self.create_subscription(ParameterEvent, "/parameter_events", self._on_param_event, 50)
         self._get_client = self.create_client(GetParameters, f"{self.params_node}/get_parameters")
@@ -161,7 +160,6 @@ class SimNode(Node):
             else:
                 self.pub_cycle.publish(msgs.labelled_array(payload))
                 self.cycles_published += 1
-                self.last_cycle = payload
 
     def _diagnose(self) -> None:
         if self.t0_clock is None:

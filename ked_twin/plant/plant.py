@@ -16,7 +16,7 @@ from scipy.integrate import solve_ivp
 
 from ..analysis.recording import Recording
 from ..model import effects
-from ..model.dynamics import rhs_regularized
+from ..model.dynamics import cam_coefficients, rhs_regularized
 from ..model.integrate import highest_frequency, steady_state
 from ..model.machine import Machine
 
@@ -41,8 +41,6 @@ def simulate(m: Machine, cfg: PlantConfig, effect: effects.Effect | None = None)
     rng = np.random.default_rng(cfg.seed)
     m2, p, nodes = effects.apply(m, cfg.rpm, effect)
     ss = steady_state(m2, cfg.rpm, p=p, tab=nodes)
-    from ..model.dynamics import cam_coefficients
-
     tab = cam_coefficients(nodes)
     T = 60.0 / cfg.rpm
     t_begin = T * (1.0 + rng.uniform(0.0, 1.0))  # one cycle to settle, then anywhere in a cycle
