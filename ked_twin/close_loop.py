@@ -19,12 +19,14 @@ from pathlib import Path
 import numpy as np
 
 from .analysis import report as rep
-from .analysis.compare import complete_cycles
+from .analysis import screen
+from .analysis.compare import complete_cycles, twin_cycle
 from .analysis.identify import N_GRID, Identification, identify, split_cycles
 from .analysis.recording import Recording, RecordingError, read_recording
 from .analysis.residual import describe, signature
 from .model.machine import ConfigError, Machine, load_machine
 
+SCALE_RANGE = (0.25, 4.0)  # measured / twin rms acceleration beyond these: not a cam motion
 NO_REPEAT_SPREAD = 0.03  # cycles differing by more than this, and a nominal twin that does not
 # repeat either: the speed rattles (MODEL.md) and no effect is blamed for it
 
@@ -39,18 +41,17 @@ def measured_cycles(rec: Recording, R_a: float,
     notes = []
     pairs = complete_cycles(rec.t, rec.tacho)
     if pairs:
-        lengths = np.array([b - a for a, b in pairs])
-        med = float(np.median(lengths))
-        ok = np.abs(lengths / med - 1) < 0.2
-        if not ok.all():
-            notes.append(f"left out {int((~ok).sum())} cycles whose length is more than 20 % off "
-                         f"the median (tachometer glitch: missing or extra pulse)")
-        pairs = [p for p, good in zip(pairs, ok, strict=True) if good]
-    # a cycle with a hole in its samples (dropped samples) would be compared on interpolation
+        med = float(np.median([b - a for a, b in pairs]))
+        off = [p for p in pairs if screen.length_off(p[1] - p[0], med)]
+        if off:
+            notes.append(f"left out {len(off)} cycles whose length is more than "
+                         f"{100 * screen.GLITCH_TOL:.0f} % off the median "
+                         f"({screen.TACHO_GLITCH}: missing or extra pulse)")
+            pairs = [p for p in pairs if p not in off]
     dt = float(np.median(np.diff(rec.t)))
-    holes = [p for p in pairs if _largest_gap(rec.t, *p) > 3.0 * dt]
+    holes = [p for p in pairs if screen.has_gap(rec.t, *p, dt)]
     if holes:
-        notes.append(f"left out {len(holes)} cycles with a gap of dropped samples")
+        notes.append(f"left out {len(holes)} cycles with a {screen.GAP}")
         pairs = [p for p in pairs if p not in holes]
     frac = np.arange(n) / n
     rows, rpms = [], []
@@ -60,10 +61,17 @@ def measured_cycles(rec: Recording, R_a: float,
     return np.array(rows).reshape(-1, n), np.array(rpms), notes
 
 
-def _largest_gap(t: np.ndarray, t0: float, t1: float) -> float:
-    i0, i1 = np.searchsorted(t, t0) - 1, np.searchsorted(t, t1) + 1
-    seg = t[max(i0, 0):i1]
-    return float(np.diff(seg).max()) if seg.size > 1 else float("inf")
+def _check_scale(measured: np.ndarray, m: Machine, rpm: float, source: str) -> None:
+    """InputError when the measured cycle is nothing like a cam motion at all (a dead sensor,
+    a rocker standing in its dwell, wrong units): fitting effects to that would be fiction."""
+    rms_m = float(np.sqrt(np.mean(measured**2)))
+    rms_t = float(np.sqrt(np.mean(twin_cycle(m, rpm).ddgamma5**2)))
+    ratio = rms_m / rms_t
+    if not SCALE_RANGE[0] < ratio < SCALE_RANGE[1]:
+        raise InputError(f"{source}: the accelerometer reads {ratio:.2g} times the twin's rms "
+                         f"acceleration ({rms_m:.3g} against {rms_t:.3g} rad/s^2 at {rpm:.1f} "
+                         f"rpm): a dead sensor, a loose cable, a rocker standing still or "
+                         f"wrong units, not a cam motion; nothing to analyse")
 
 
 SELECTION = ("held-out margin: named only if it removes >= 50 % of the nominal mean-square error "
@@ -79,6 +87,7 @@ def analyse_recording(rec: Recording, m: Machine, source: str,
         raise InputError(f"{source}: {cycles.shape[0]} whole cycle(s) between tachometer "
                          f"pulses; need one to fit and one to evaluate")
     data = split_cycles(cycles, rpms)
+    _check_scale(data.fit_mean, m, data.rpm_fit, source)
     if abs(data.rpm_eval / data.rpm_fit - 1) > 0.02:
         notes.append(f"the speed changed during the recording ({data.rpm_fit:.1f} rpm on fitted "
                      f"cycles, {data.rpm_eval:.1f} on evaluated): each part is compared with the "

@@ -38,11 +38,13 @@ def make(case: str, where: Path, seed: int = 1) -> Path:
     if case == "empty_dir":
         bag.mkdir()
         return bag
-    if case == "random_bytes":
+    if case.startswith("random_bytes"):
         bag.mkdir()
         (bag / "metadata.yaml").write_bytes(rng.bytes(300))
-        (bag / "x_0.mcap").write_bytes(rng.bytes(5000))
+        (bag / ("x_0.db3" if storage == "sqlite3" else "x_0.mcap")).write_bytes(rng.bytes(5000))
         return bag
+    if case in ("no_accel", "wrong_type"):
+        return _odd_topics(rec, bag, accel_as_float64=case == "wrong_type")
     if case.startswith("no_storage"):
         write_bag(rec, bag, storage)
         _storage_file(bag).unlink()
@@ -81,6 +83,19 @@ def make(case: str, where: Path, seed: int = 1) -> Path:
         rec = Recording(np.concatenate([rec.t, later.t + shift]),
                         np.concatenate([rec.a_t, later.a_t]),
                         np.concatenate([rec.tacho, later.tacho + shift]), rec.source)
+    elif case == "gap":
+        drop = (rec.t > rec.tacho[2] + 0.05) & (rec.t < rec.tacho[2] + 0.08)  # 30 ms lost
+        rec.t, rec.a_t = rec.t[~drop], rec.a_t[~drop]
+    elif case == "dead_sensor":
+        rec.a_t = rng.normal(0.0, 0.5, rec.t.size)  # noise only: a cable off, or a dead sensor
+    elif case == "wrong_units":
+        rec.a_t = rec.a_t / 9.81  # a DAQ set up in g, not m/s^2
+    elif case == "only_dwell":
+        # 16 ms of the dwell before a cycle start (a_t ~ 0 at 300 rpm), one pulse: no cycle
+        t0 = rec.tacho[1] - 0.018
+        keep = (rec.t > t0) & (rec.t < t0 + 0.016)
+        rec.t, rec.a_t = rec.t[keep], rec.a_t[keep]
+        rec.tacho = rec.tacho[1:2]
     elif case == "too_short":
         keep = rec.t < rec.tacho[1] + 0.01
         rec.t, rec.a_t = rec.t[keep], rec.a_t[keep]
@@ -88,6 +103,31 @@ def make(case: str, where: Path, seed: int = 1) -> Path:
     else:
         raise ValueError(case)
     write_bag(rec, bag, storage, keep_order=case == "stamps_backwards")
+    return bag
+
+
+def _odd_topics(rec: Recording, bag: Path, accel_as_float64: bool) -> Path:
+    """The tachometer as it should be, and /rocker/accel absent or a std_msgs/msg/Float64."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+    from rosbags.typesys.stores.ros2_jazzy import std_msgs__msg__Float64 as Float64
+
+    from ked_twin.plant.bagio import tacho_cdr
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        ct = w.add_connection("/camshaft/tacho", "sensor_msgs/msg/TimeReference", typestore=ts)
+        ca = (w.add_connection("/rocker/accel", "std_msgs/msg/Float64", typestore=ts)
+              if accel_as_float64 else None)
+        events = sorted([(t, 1, 0.0) for t in rec.tacho]
+                        + ([(t, 0, a) for t, a in zip(rec.t, rec.a_t, strict=True)]
+                           if ca is not None else []))
+        for t, kind, a in events:
+            if kind == 1:
+                w.write(ct, round(t * 1e9), tacho_cdr(ts, t, t))
+            else:
+                w.write(ca, round(t * 1e9), bytes(ts.serialize_cdr(Float64(data=float(a)),
+                                                                  "std_msgs/msg/Float64")))
     return bag
 
 

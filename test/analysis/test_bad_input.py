@@ -10,12 +10,18 @@ from ked_twin.analysis.recording import RecordingError, read_recording
 
 from .bad_bags import make
 
-FATAL = ["missing", "empty_dir", "random_bytes", "no_storage", "no_storage_sqlite",
-         "truncated_10", "truncated_50", "truncated_90", "truncated_50_sqlite", "no_tacho",
-         "too_short"]
+FATAL = {"missing": "no such bag", "empty_dir": "cannot read", "random_bytes": "cannot read",
+         "random_bytes_sqlite": "cannot read", "no_storage": "cannot read",
+         "no_storage_sqlite": "cannot read", "truncated_10": "cannot read",
+         "truncated_50": "cannot read", "truncated_90": "cannot read",
+         "truncated_50_sqlite": "cannot read", "no_tacho": "tachometer",
+         "no_accel": "no accelerometer topic", "wrong_type": "has type std_msgs/msg/Float64",
+         "too_short": "whole cycle", "only_dwell": "whole cycle",
+         "dead_sensor": "not a cam motion", "wrong_units": "not a cam motion"}
 REPAIRED = {"nan_samples": "non-finite or absurd", "stamps_backwards": "went backwards",
             "duplicated_stamps": "duplicated stamps", "missing_pulse": "tachometer glitch",
-            "extra_pulse": "tachometer glitch", "daq_rate_change": "sample rate changes",
+            "extra_pulse": "tachometer glitch", "gap": "gap of dropped samples",
+            "daq_rate_change": "sample rate changes",
             "speed_change": "speed changed", "tacho_jitter": None}
 
 
@@ -31,6 +37,7 @@ def test_unusable_recording_is_one_line_exit_2(tmp_path, case):
     assert p.returncode == 2, p.stderr
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("close_loop: "), p.stderr
+    assert FATAL[case] in lines[0], lines[0]
     assert "Traceback" not in p.stderr
     assert not (tmp_path / "r.json").exists()
 

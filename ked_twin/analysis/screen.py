@@ -1,0 +1,76 @@
+"""Screening measured cycles before they are compared: what the tachometer and the DAQ got wrong.
+
+A cycle is left out, with its reason, when its length is far off the others' (a missing or an
+extra tachometer pulse: compared at the wrong speed it would give a confident, wrong error) or
+when its samples have a hole (dropped samples: it would be compared on interpolation).
+close_loop judges a whole recording against its median; the comparator judges live cycles
+against the last ones it accepted (`CycleScreen`). Times in s.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+
+GLITCH_TOL = 0.2   # a cycle more than 20 % longer or shorter than its reference is a glitch
+GAP_FACTOR = 3.0   # a sample interval over 3x the typical one is a gap of dropped samples
+TACHO_GLITCH = "tachometer glitch"
+GAP = "gap of dropped samples"
+
+
+def largest_gap(t: np.ndarray, t0: float, t1: float) -> float:
+    """The longest interval between samples covering [t0, t1] (inf when none cover it)."""
+    i0, i1 = np.searchsorted(t, t0) - 1, np.searchsorted(t, t1) + 1
+    seg = t[max(i0, 0):i1]
+    return float(np.diff(seg).max()) if seg.size > 1 else math.inf
+
+
+def length_off(length: float, reference: float) -> bool:
+    """True when a cycle's length is more than GLITCH_TOL off the reference length."""
+    return abs(length / reference - 1.0) > GLITCH_TOL
+
+
+def has_gap(t: np.ndarray, t0: float, t1: float, dt: float) -> bool:
+    """True when the samples covering [t0, t1] have a hole longer than GAP_FACTOR * dt."""
+    return largest_gap(t, t0, t1) > GAP_FACTOR * dt
+
+
+class CycleScreen:
+    """Live screening: each cycle's length against the median of the last accepted ones.
+
+    After `settle` consecutive off cycles that agree with each other the machine has changed
+    speed: they become the new reference and the cycle is accepted (counted in speed_steps).
+    """
+
+    def __init__(self, history: int = 5, settle: int = 3):
+        self._accepted: deque[float] = deque(maxlen=history)
+        self._pending: list[float] = []
+        self.settle = settle
+        self.speed_steps = 0
+
+    def check(self, t0: float, t1: float, t: np.ndarray) -> str | None:
+        """Why the cycle (t0, t1) with samples t must not be compared, or None to compare it."""
+        length = t1 - t0
+        if t.size > 2 and has_gap(t, t0, t1, float(np.median(np.diff(t)))):
+            return GAP
+        if self._accepted and length_off(length, float(np.median(self._accepted))):
+            self._pending.append(length)
+            recent = self._pending[-self.settle:]
+            med = float(np.median(recent))
+            if len(recent) < self.settle or any(length_off(x, med) for x in recent):
+                return TACHO_GLITCH
+            self._accepted.clear()
+            self._accepted.extend(recent)
+            self._pending.clear()
+            self.speed_steps += 1
+            return None
+        self._pending.clear()
+        self._accepted.append(length)
+        return None
+
+    def reset(self) -> None:
+        """Forget the reference (the stream started over)."""
+        self._accepted.clear()
+        self._pending.clear()
