@@ -26,7 +26,6 @@ from .analysis.recording import Recording, RecordingError, read_recording
 from .analysis.residual import describe, signature
 from .model.machine import ConfigError, Machine, load_machine
 
-SCALE_RANGE = (0.25, 4.0)  # measured / twin rms acceleration beyond these: not a cam motion
 NO_REPEAT_SPREAD = 0.03  # cycles differing by more than this, and a nominal twin that does not
 # repeat either: the speed rattles (MODEL.md) and no effect is blamed for it
 
@@ -61,19 +60,6 @@ def measured_cycles(rec: Recording, R_a: float,
     return np.array(rows).reshape(-1, n), np.array(rpms), notes
 
 
-def _check_scale(measured: np.ndarray, m: Machine, rpm: float, source: str) -> None:
-    """InputError when the measured cycle is nothing like a cam motion at all (a dead sensor,
-    a rocker standing in its dwell, wrong units): fitting effects to that would be fiction."""
-    rms_m = float(np.sqrt(np.mean(measured**2)))
-    rms_t = float(np.sqrt(np.mean(twin_cycle(m, rpm).ddgamma5**2)))
-    ratio = rms_m / rms_t
-    if not SCALE_RANGE[0] < ratio < SCALE_RANGE[1]:
-        raise InputError(f"{source}: the accelerometer reads {ratio:.2g} times the twin's rms "
-                         f"acceleration ({rms_m:.3g} against {rms_t:.3g} rad/s^2 at {rpm:.1f} "
-                         f"rpm): a dead sensor, a loose cable, a rocker standing still or "
-                         f"wrong units, not a cam motion; nothing to analyse")
-
-
 SELECTION = ("held-out margin: named only if it removes >= 50 % of the nominal mean-square error "
              "above the measured cycle-to-cycle noise floor, on evaluated cycles")
 
@@ -87,7 +73,10 @@ def analyse_recording(rec: Recording, m: Machine, source: str,
         raise InputError(f"{source}: {cycles.shape[0]} whole cycle(s) between tachometer "
                          f"pulses; need one to fit and one to evaluate")
     data = split_cycles(cycles, rpms)
-    _check_scale(data.fit_mean, m, data.rpm_fit, source)
+    why = screen.not_cam_motion(data.fit_mean, twin_cycle(m, data.rpm_fit).ddgamma5,
+                                data.rpm_fit)
+    if why:
+        raise InputError(f"{source}: {why}; nothing to analyse")
     if abs(data.rpm_eval / data.rpm_fit - 1) > 0.02:
         notes.append(f"the speed changed during the recording ({data.rpm_fit:.1f} rpm on fitted "
                      f"cycles, {data.rpm_eval:.1f} on evaluated): each part is compared with the "

@@ -18,6 +18,7 @@ GLITCH_TOL = 0.2   # a cycle more than 20 % longer or shorter than its reference
 GAP_FACTOR = 3.0   # a sample interval over 3x the typical one is a gap of dropped samples
 TACHO_GLITCH = "tachometer glitch"
 GAP = "gap of dropped samples"
+SCALE_RANGE = (0.25, 4.0)  # measured / twin rms acceleration beyond these: not a cam motion
 
 
 def largest_gap(t: np.ndarray, t0: float, t1: float) -> float:
@@ -35,6 +36,19 @@ def length_off(length: float, reference: float) -> bool:
 def has_gap(t: np.ndarray, t0: float, t1: float, dt: float) -> bool:
     """True when the samples covering [t0, t1] have a hole longer than GAP_FACTOR * dt."""
     return largest_gap(t, t0, t1) > GAP_FACTOR * dt
+
+
+def not_cam_motion(measured: np.ndarray, twin: np.ndarray, rpm: float) -> str | None:
+    """Why a measured cycle is nothing like the cam's motion (a dead sensor, a rocker standing
+    still, wrong units), or None; both in rad/s^2. Fitting effects to such a cycle is fiction."""
+    rms_m = float(np.sqrt(np.mean(np.square(measured))))
+    rms_t = float(np.sqrt(np.mean(np.square(twin))))
+    ratio = rms_m / rms_t
+    if SCALE_RANGE[0] < ratio < SCALE_RANGE[1]:
+        return None
+    return (f"the accelerometer reads {ratio:.2g} times the twin's rms acceleration ({rms_m:.3g} "
+            f"against {rms_t:.3g} rad/s^2 at {rpm:.1f} rpm): a dead sensor, a loose cable, a "
+            f"rocker standing still or wrong units, not a cam motion")
 
 
 class CycleScreen:

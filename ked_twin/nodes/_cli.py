@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.utilities import remove_ros_args
 
 from ..model.machine import ConfigError, Machine, load_machine
@@ -72,3 +74,27 @@ def startup(description: str, lo: float, hi: float) -> ParameterDescriptor:
     return ParameterDescriptor(description=description, read_only=True,
                                floating_point_range=[FloatingPointRange(
                                    from_value=float(lo), to_value=float(hi), step=0.0)])
+
+
+def integers_as_doubles(names: Iterable[str]) -> Callable[[list[Parameter]], list[Parameter]]:
+    """A pre-set callback: an integer for one of these double parameters (what
+    `ros2 param set node p 400` sends) becomes the double it stands for."""
+    doubles = frozenset(names)
+
+    def convert(params: list[Parameter]) -> list[Parameter]:
+        return [Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
+                if p.name in doubles and p.type_ == Parameter.Type.INTEGER else p
+                for p in params]
+    return convert
+
+
+def why_not_in(name: str, value: object, lo: float, hi: float, unit: str,
+               lo_open: bool = False) -> str | None:
+    """Why value is no number in [lo, hi] (or (lo, hi]), or None when it is one."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return f"{name} must be a number ({unit}), got {type(value).__name__}"
+    if not math.isfinite(value):
+        return f"{name} must be finite, got {value}"
+    if not (lo < value if lo_open else lo <= value) or not value <= hi:
+        return f"{name} must be in {'(' if lo_open else '['}{lo:g}, {hi:g}] {unit}, got {value}"
+    return None

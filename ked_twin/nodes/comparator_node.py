@@ -6,6 +6,12 @@ publishes per cycle /comparator/cycle_error (labelled Float64MultiArray: t_start
 rms_error, peak_error of rocker acceleration), /comparator/residual (the cycle's measured,
 twin and residual signals) and a /diagnostics status by NRMSE thresholds.
 
+Bad input never stops it: malformed messages, non-finite, absurd or out-of-order samples are
+refused and counted; a cycle with a tachometer glitch or a gap of dropped samples is skipped,
+not compared at a wrong speed; a cycle that is no cam motion at all (a dead sensor) is an ERROR,
+not an error figure. Once a second a `ked_comparator/input` status says whether both sensors
+arrive (STALE, ERROR when one goes silent) and what was refused lately (WARN).
+
 On demand (std_srvs/Trigger ~/close_loop) it runs close_loop's analysis over the last
 `window_cycles` cycles, in a worker, and publishes the report (/comparator/close_loop, JSON in a
 std_msgs/String), the augmented machine (/comparator/augmented_machine, YAML, transient local;
@@ -18,37 +24,52 @@ from __future__ import annotations
 import queue
 import sys
 import threading
-from collections import deque
+import time
+from collections import Counter, deque
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from sensor_msgs.msg import Imu, TimeReference
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 
+from ..analysis import health, screen
 from ..analysis.compare import TwinCache, compare_cycle
-from ..analysis.recording import RecordingError, make_recording
+from ..analysis.recording import ABSURD_ACCEL, RecordingError, make_recording
 from ..analysis.stream import CycleStream
 from . import messages as msgs
-from ._cli import machine_parameter, parser_for, run_node, startup
+from ._cli import (
+    integers_as_doubles,
+    machine_parameter,
+    parser_for,
+    run_node,
+    startup,
+    why_not_in,
+)
 
 DRAIN_MAX = 2000  # messages taken per wake-up at most, so timers still get their turn
+THRESHOLDS = ("warn_nrmse", "error_nrmse")  # runtime doubles, in [0, 100]
+LEVEL = {health.OK: DiagnosticStatus.OK, health.WARN: DiagnosticStatus.WARN,
+         health.ERROR: DiagnosticStatus.ERROR, health.STALE: DiagnosticStatus.STALE}
+BAD_MESSAGES = "malformed messages"
+LOG_EVERY_S = 10.0  # an input problem that lasts is logged again this often
 
 
 class ComparatorNode(Node):
     def __init__(self, **node_kwargs) -> None:
         super().__init__("ked_comparator", **node_kwargs)
         P = self.declare_parameter
+        self.add_pre_set_parameters_callback(integers_as_doubles(THRESHOLDS))
+        self.add_on_set_parameters_callback(self._check_thresholds)
         P("points_per_cycle", 720, startup("comparison grid per cycle", 16, 100000))
-        P("warn_nrmse", 0.2, ParameterDescriptor(
-            description="NRMSE above which: WARN",
-            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=100.0, step=0.0)]))
-        P("error_nrmse", 0.5, ParameterDescriptor(
-            description="NRMSE above which: ERROR",
-            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=100.0, step=0.0)]))
+        for name, default, what in (("warn_nrmse", 0.2, "WARN"), ("error_nrmse", 0.5, "ERROR")):
+            P(name, default, ParameterDescriptor(
+                description=f"NRMSE above which a cycle is {what}, in [0, 100]",
+                floating_point_range=[FloatingPointRange(from_value=0.0, to_value=100.0,
+                                                         step=0.0)]))
         P("window_cycles", 10, startup("cycles ~/close_loop analyses", 2, 1000))
         P("augmented_config_path", "", ParameterDescriptor(
             description="file for the augmented machine ('' = publish only)"))
@@ -56,10 +77,17 @@ class ComparatorNode(Node):
         self.machine = machine_parameter(self)
         self.n = int(g("points_per_cycle").value)
         self.twins = TwinCache(self.machine)
-        self.stream = CycleStream()
+        self.stream = CycleStream(absurd=ABSURD_ACCEL / self.machine.R_a)
+        self.screen = screen.CycleScreen()
+        self.health = health.InputHealth(tacho_stale_s=self.stream.max_cycle_s)
+        self.skipped: Counter[str] = Counter()  # cycles left out, by reason
         self.received_accel = 0
         self.received_tacho = 0
         self.bad_messages = 0
+        self.input_status: health.Health | None = None
+        self._logged: tuple[str, float] = ("", 0.0)  # (level, monotonic s) of the last input log
+        self._resyncs_seen = 0
+        self._fs: float | None = None
         self.results: deque = deque(maxlen=100)  # the latest comparisons (17 kB each), bounded
         self.cycles_compared = 0
         qos = msgs.sensor_qos()
@@ -83,6 +111,21 @@ class ComparatorNode(Node):
         self._worker = threading.Thread(target=self._compare_loop, daemon=True)
         self._worker.start()
         self.create_timer(0.05, self._cut)
+        self.create_timer(1.0, self._diagnose_input)
+
+    def _check_thresholds(self, params) -> SetParametersResult:
+        new = {p.name: p.value for p in params if p.name in THRESHOLDS}
+        for name, value in new.items():
+            why = why_not_in(name, value, 0.0, 100.0, "(NRMSE)")
+            if why:
+                return SetParametersResult(successful=False, reason=why)
+        both = {n: new[n] if n in new else self.get_parameter(n).value
+                for n in THRESHOLDS if n in new or self.has_parameter(n)}
+        if new and len(both) == 2 and both["warn_nrmse"] > both["error_nrmse"]:
+            return SetParametersResult(successful=False, reason=(
+                f"warn_nrmse ({both['warn_nrmse']}) must not exceed error_nrmse "
+                f"({both['error_nrmse']})"))
+        return SetParametersResult(successful=True)
 
     def _on_accel(self, raw: bytes) -> None:
         self._accel(raw)
@@ -98,6 +141,7 @@ class ComparatorNode(Node):
 
     def _accel(self, raw: bytes) -> None:
         self.received_accel += 1
+        self.health.accel(time.monotonic())
         try:
             t, a = msgs.ImuCdr.parse(raw)
         except Exception:  # a malformed message is counted, never raised into the executor
@@ -107,6 +151,7 @@ class ComparatorNode(Node):
 
     def _on_tacho(self, raw: bytes) -> None:
         self.received_tacho += 1
+        self.health.tacho(time.monotonic())
         try:
             t = msgs.TimeReferenceCdr.parse(raw)
         except Exception:
@@ -115,9 +160,60 @@ class ComparatorNode(Node):
         self.stream.add_pulse(t)
 
     def _cut(self) -> None:
-        for cycle in self.stream.ready():
+        cycles = self.stream.ready()
+        if self.stream.resyncs != self._resyncs_seen:  # started over: the last speed is no guide
+            self._resyncs_seen = self.stream.resyncs
+            self.screen.reset()
+            self._fs = None
+        for cycle in cycles:
+            t0, t1, t, _a = cycle
+            steps = self.screen.speed_steps
+            why = self.screen.check(t0, t1, t)
+            if why:
+                self.skipped[why] += 1
+                continue
+            if self.screen.speed_steps != steps:
+                self.get_logger().info(f"the speed changed to {60.0 / (t1 - t0):.1f} rpm: "
+                                       f"comparing again")
+            self._note_rate(t)
             self._work.put(cycle)
             self.window.append(cycle)
+
+    def _note_rate(self, t: np.ndarray) -> None:
+        fs = 1.0 / float(np.median(np.diff(t)))
+        if self._fs is not None and abs(fs / self._fs - 1.0) > 0.2:
+            self.get_logger().info(f"the sample rate changed ({self._fs:.0f} -> {fs:.0f} Hz): "
+                                   f"samples are used at their own stamps")
+        self._fs = fs
+
+    def faults(self) -> Counter[str]:
+        """Everything refused or skipped so far, by kind."""
+        out = self.stream.faults + self.skipped
+        out[BAD_MESSAGES] = self.bad_messages
+        return out
+
+    def _diagnose_input(self) -> None:
+        now = time.monotonic()
+        h = self.input_status = self.health.status(now, self.faults())
+        values: dict[str, object] = {
+            "accel_received": self.received_accel, "tacho_received": self.received_tacho,
+            "cycles_compared": self.cycles_compared,
+            "sample_rate_hz": self._fs if self._fs is not None else "unknown"}
+        values.update({k: v for k, v in sorted(self.faults().items())})
+        values.update({f"last {self.health.recent_s:.0f} s: {k}": v
+                       for k, v in sorted(h.recent.items())})
+        self.pub_diag.publish(msgs.diagnostic("ked_comparator/input", LEVEL[h.level], h.message,
+                                              values, self.get_clock().now().to_msg()))
+        last_level, last_t = self._logged
+        if h.level != last_level or (h.level != health.OK and now - last_t >= LOG_EVERY_S):
+            log = self.get_logger()
+            if h.level == health.ERROR:  # rclpy: one severity per call site
+                log.error(f"input: {h.message}")
+            elif h.level == health.WARN:
+                log.warning(f"input: {h.message}")
+            else:
+                log.info(f"input: {h.message}")
+            self._logged = (h.level, now)
 
     # --- close_loop over live cycles, on demand -------------------------------------------
     def _on_close_loop(self, _req, resp):
@@ -214,7 +310,10 @@ class ComparatorNode(Node):
 
     def _diagnose(self, c) -> None:
         warn, err = self.get_parameter("warn_nrmse").value, self.get_parameter("error_nrmse").value
-        if c.nrmse > err:
+        no_motion = screen.not_cam_motion(c.measured, c.twin, c.rpm)
+        if no_motion:
+            level, text = DiagnosticStatus.ERROR, no_motion
+        elif c.nrmse > err:
             level, text = DiagnosticStatus.ERROR, "twin and machine disagree"
         elif c.nrmse > warn:
             level, text = DiagnosticStatus.WARN, "twin and machine drift apart"

@@ -8,7 +8,6 @@ The machine's model parameters are published read-only, for dashboards.
 
 from __future__ import annotations
 
-import math
 import sys
 
 from rcl_interfaces.msg import (
@@ -20,7 +19,7 @@ from rcl_interfaces.msg import (
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from ._cli import machine_parameter, parser_for, run_node
+from ._cli import integers_as_doubles, machine_parameter, parser_for, run_node, why_not_in
 
 RUNTIME = {
     # name: (default, lower bound (open), upper bound (closed), unit)
@@ -45,30 +44,14 @@ def check_runtime(name: str, value: object) -> str | None:
     if name not in RUNTIME:
         return None
     _, lo, hi, unit = RUNTIME[name]
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        return f"{name} must be a number ({unit}), got {type(value).__name__}"
-    if not math.isfinite(value):
-        return f"{name} must be finite, got {value}"
-    if not lo < value <= hi:
-        return f"{name} must be in ({lo:g}, {hi:g}] {unit}, got {value}"
-    return None
-
-
-def as_double(params: list[Parameter]) -> list[Parameter]:
-    """Pre-set: an integer for a runtime double (what `ros2 param set ... 400` sends) -> double."""
-    out = []
-    for p in params:
-        if p.name in RUNTIME and p.type_ == Parameter.Type.INTEGER:
-            p = Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
-        out.append(p)
-    return out
+    return why_not_in(name, value, lo, hi, unit, lo_open=True)
 
 
 class ParamNode(Node):
     def __init__(self, **node_kwargs) -> None:
         super().__init__("ked_params", **node_kwargs)
         m = machine_parameter(self)
-        self.add_pre_set_parameters_callback(as_double)
+        self.add_pre_set_parameters_callback(integers_as_doubles(RUNTIME))
         self.add_on_set_parameters_callback(self._validate)
         for name, (default, *_rest) in RUNTIME.items():
             if name == "flywheel_inertia":

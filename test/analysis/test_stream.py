@@ -52,3 +52,17 @@ def test_quiet_tachometer_holds_no_samples():
         s.add_sample(k * 1e-3, 1.0)
         s.ready()
     assert len(s._t) <= 5000  # at most max_cycle_s worth, not everything
+
+
+def test_refusals_are_counted_by_kind():
+    from ked_twin.analysis import stream as s_
+
+    s = CycleStream(absurd=1e4)
+    for t, a in [(0.0, 1.0), (0.001, float("nan")), (0.002, 1e9), (0.003, 2.0), (0.0025, 3.0),
+                 (0.003, 4.0), (float("inf"), 1.0)]:
+        s.add_sample(t, a)
+    s.add_pulse(0.0)
+    s.add_pulse(0.0)
+    assert s.faults == {s_.NON_FINITE: 2, s_.ABSURD: 1, s_.BACKWARDS: 1, s_.DUPLICATE: 1,
+                        s_.BAD_PULSE: 1}
+    assert s.rejected == 6 and s.resyncs == 0
