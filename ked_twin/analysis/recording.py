@@ -3,8 +3,8 @@
 Topics and types are those of INTERFACE.md. Times in s (from the stamps, never from metadata),
 tangential acceleration a_t in m/s^2. Anything unusable raises RecordingError with a one-line
 message; what can be repaired (stamps going backwards or repeating, non-finite samples) is
-repaired and said in `notes`: samples whose stamps go backwards or repeat are dropped (never
-re-sorted: their values would be paired with wrong instants).
+repaired and said in `notes`: malformed messages are skipped; samples whose stamps go backwards
+or repeat are dropped (never re-sorted: their values would be paired with wrong instants).
 """
 
 from __future__ import annotations
@@ -59,6 +59,7 @@ def read_recording(path: str | Path) -> Recording:
         raise RecordingError(f"{p}: no such bag")
     ts = get_typestore(Stores.ROS2_JAZZY)
     t, a, tacho = [], [], []
+    malformed = 0
     try:
         with AnyReader([p], default_typestore=ts) as reader:
             conns = {c.topic: c for c in reader.connections}
@@ -71,7 +72,11 @@ def read_recording(path: str | Path) -> Recording:
                                          f"expected {typ}")
             for conn, _, raw in reader.messages(connections=[conns[ACCEL_TOPIC],
                                                              conns[TACHO_TOPIC]]):
-                msg = reader.deserialize(raw, conn.msgtype)
+                try:
+                    msg = reader.deserialize(raw, conn.msgtype)
+                except Exception:  # one malformed message: skipped and said, not fatal
+                    malformed += 1
+                    continue
                 if conn.topic == ACCEL_TOPIC:
                     t.append(_stamp(msg.header))
                     a.append(msg.linear_acceleration.x)
@@ -82,7 +87,10 @@ def read_recording(path: str | Path) -> Recording:
     except Exception as e:  # rosbags raises many kinds for broken files
         msg = str(e).splitlines()[0] if str(e) else type(e).__name__
         raise RecordingError(f"{p}: cannot read bag ({msg})") from None
-    return make_recording(np.array(t), np.array(a), np.array(tacho), str(p))
+    rec = make_recording(np.array(t), np.array(a), np.array(tacho), str(p))
+    if malformed:
+        rec.notes.insert(0, f"skipped {malformed} messages that could not be deserialized")
+    return rec
 
 
 def make_recording(t: np.ndarray, a: np.ndarray, tacho: np.ndarray, source: str = "") -> Recording:

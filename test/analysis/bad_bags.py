@@ -43,6 +43,8 @@ def make(case: str, where: Path, seed: int = 1) -> Path:
         (bag / "metadata.yaml").write_bytes(rng.bytes(300))
         (bag / ("x_0.db3" if storage == "sqlite3" else "x_0.mcap")).write_bytes(rng.bytes(5000))
         return bag
+    if case == "malformed_messages":
+        return _malformed(rec, bag, rng)
     if case in ("no_accel", "wrong_type"):
         return _odd_topics(rec, bag, accel_as_float64=case == "wrong_type")
     if case.startswith("no_storage"):
@@ -128,6 +130,23 @@ def _odd_topics(rec: Recording, bag: Path, accel_as_float64: bool) -> Path:
             else:
                 w.write(ca, round(t * 1e9), bytes(ts.serialize_cdr(Float64(data=float(a)),
                                                                   "std_msgs/msg/Float64")))
+    return bag
+
+
+def _malformed(rec: Recording, bag: Path, rng: np.random.Generator) -> Path:
+    """A sound bag with about one /rocker/accel message in 50 random bytes (a bad DAQ driver)."""
+    from rosbags.rosbag2 import Reader, Writer
+
+    sound = bag.with_name(bag.name + "_sound")
+    write_bag(rec, sound)
+    with Reader(sound) as r, Writer(bag, version=9) as w:
+        out = {c.id: w.add_connection(c.topic, c.msgtype, typestore=None, msgdef=c.msgdef.data,
+                                      rihs01=c.digest) for c in r.connections}
+        for k, (c, ts, raw) in enumerate(r.messages()):
+            if c.topic == "/rocker/accel" and k % 50 == 7:
+                raw = rng.bytes(int(rng.integers(0, 200)))
+            w.write(out[c.id], ts, raw)
+    shutil.rmtree(sound)
     return bag
 
 

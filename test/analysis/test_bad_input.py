@@ -21,6 +21,7 @@ FATAL = {"missing": "no such bag", "empty_dir": "cannot read", "random_bytes": "
 REPAIRED = {"nan_samples": "non-finite or absurd", "stamps_backwards": "went backwards",
             "duplicated_stamps": "duplicated stamps", "missing_pulse": "tachometer glitch",
             "extra_pulse": "tachometer glitch", "gap": "gap of dropped samples",
+            "malformed_messages": "could not be deserialized",
             "daq_rate_change": "sample rate changes",
             "speed_change": "speed changed", "tacho_jitter": None}
 
