@@ -26,6 +26,7 @@ import sys
 import threading
 import time
 from collections import Counter, deque
+from pathlib import Path
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -63,7 +64,7 @@ class ComparatorNode(Node):
         super().__init__("ked_comparator", **node_kwargs)
         P = self.declare_parameter
         self.add_pre_set_parameters_callback(integers_as_doubles(THRESHOLDS))
-        self.add_on_set_parameters_callback(self._check_thresholds)
+        self.add_on_set_parameters_callback(self._check_params)
         P("points_per_cycle", 720, startup("comparison grid per cycle", 16, 100000))
         for name, default, what in (("warn_nrmse", 0.2, "WARN"), ("error_nrmse", 0.5, "ERROR")):
             P(name, default, ParameterDescriptor(
@@ -72,7 +73,8 @@ class ComparatorNode(Node):
                                                          step=0.0)]))
         P("window_cycles", 10, startup("cycles ~/close_loop analyses", 2, 1000))
         P("augmented_config_path", "", ParameterDescriptor(
-            description="file for the augmented machine ('' = publish only)"))
+            description="file for the augmented machine ('' = publish only), in an existing "
+                        "directory"))
         g = self.get_parameter
         self.machine = machine_parameter(self)
         self.n = int(g("points_per_cycle").value)
@@ -113,7 +115,13 @@ class ComparatorNode(Node):
         self.create_timer(0.05, self._cut)
         self.create_timer(1.0, self._diagnose_input)
 
-    def _check_thresholds(self, params) -> SetParametersResult:
+    def _check_params(self, params) -> SetParametersResult:
+        for p in params:
+            if p.name == "augmented_config_path" and p.value:
+                path = Path(str(p.value))
+                if path.is_dir() or not path.parent.is_dir():
+                    return SetParametersResult(successful=False, reason=(
+                        f"augmented_config_path: {path} is no file in an existing directory"))
         new = {p.name: p.value for p in params if p.name in THRESHOLDS}
         for name, value in new.items():
             why = why_not_in(name, value, 0.0, 100.0, "(NRMSE)")

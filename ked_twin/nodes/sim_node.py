@@ -41,8 +41,8 @@ class SimNode(Node):
         P("lead_s", 0.1, startup("s computed ahead of the clock", 0.0, 5.0))
         P("publish_period_s", 0.0005, startup("s between publish ticks", 1e-4, 0.1))
         P("speed_ramp_rpm_per_s", 200.0, startup("rpm/s, the drive's ramp", 1.0, 1e5))
-        P("params_node", "/ked_params", ParameterDescriptor(description="owner of the runtime "
-                                                                        "parameters"))
+        P("params_node", "/ked_params", ParameterDescriptor(
+            description="owner of the runtime parameters", read_only=True))
         P("camshaft_speed_rpm", 160.0, ParameterDescriptor(
             description="rpm at start, until params_node answers", read_only=True))
         g = self.get_parameter
