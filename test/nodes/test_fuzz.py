@@ -63,3 +63,57 @@ def test_config_loader_says_config_error_or_works(section, data):
         machine_from_dict(d)
     except ConfigError as e:
         assert str(e) and "\n" not in str(e)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.text(max_size=60))
+def test_player_message_class_refuses_or_resolves(msgtype):
+    from ked_twin.nodes.bag_player import BagError, message_class
+
+    try:
+        cls = message_class(msgtype)
+    except BagError as e:
+        assert "\n" not in str(e)
+    else:
+        assert cls.__module__.split(".")[0] == msgtype.split("/")[0]
+
+
+@pytest.fixture(scope="module")
+def sound_bag(tmp_path_factory):
+    from ked_twin.model.machine import nominal
+    from ked_twin.plant.bagio import write_bag
+    from ked_twin.plant.plant import PlantConfig, simulate
+
+    path = tmp_path_factory.mktemp("fuzz") / "sound"
+    rec = simulate(nominal(), PlantConfig(rpm=300.0, cycles=1, fs=2500.0, seed=4))
+    return write_bag(rec, path)
+
+
+@settings(max_examples=25, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.data())
+def test_player_survives_corrupted_storage(comparator, sound_bag, tmp_path_factory, data):
+    """Bytes of the storage file overwritten at random: the player opens and plays what it can,
+    or says why not (BagError at open, exit code 2 mid-way); nothing escapes its thread."""
+    import shutil
+
+    from ked_twin.nodes.bag_player import BagError, PlayerNode
+
+    bag = tmp_path_factory.mktemp("corrupt") / "bag"
+    shutil.copytree(sound_bag, bag)
+    f = next(bag.glob("*.mcap"))
+    raw = bytearray(f.read_bytes())
+    for _ in range(data.draw(st.integers(1, 20))):
+        at = data.draw(st.integers(0, len(raw) - 1))
+        raw[at] = data.draw(st.integers(0, 255))
+    f.write_bytes(bytes(raw))
+    try:  # in the ROS context the comparator fixture holds
+        node = PlayerNode(str(bag), rate=1000.0, exit_when_done=False)
+    except BagError as e:
+        assert "\n" not in str(e)
+        return
+    try:
+        assert node.done.wait(30), "the player hung"
+        assert node.exit_code in (0, 2)
+    finally:
+        node.destroy_node()

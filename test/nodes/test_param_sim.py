@@ -114,33 +114,41 @@ def test_flywheel_tripled_cuts_speed_oscillation(ros):
 
 
 def test_burst_of_1000_changes(ros):
-    """1000 SetParameters requests in about a second, valid and not: each answered, the sim ends
-    on the last good value and never takes a bad one."""
+    """1000 SetParameters requests in about a second, valid and not, on both runtime parameters:
+    each answered, the sim ends on the last good values and never takes a bad one."""
     params, sim, probe = ParamNode(), SimNode(), CycleProbe()
-    taken = []
-    orig = sim.runner.set_speed
+    taken = {"camshaft_speed_rpm": [], "flywheel_inertia": []}
 
-    def spy(rpm):
-        taken.append(rpm)
-        orig(rpm)
+    def spy(name, orig):
+        def f(v):
+            taken[name].append(v)
+            orig(v)
+        return f
 
-    sim.runner.set_speed = spy
+    sim.runner.set_speed = spy("camshaft_speed_rpm", sim.runner.set_speed)
+    sim.runner.set_J2 = spy("flywheel_inertia", sim.runner.set_J2)
+    draws = {"camshaft_speed_rpm": ((100.0, 450.0), [math.nan, 900.0, -1.0, math.inf]),
+             "flywheel_inertia": ((0.05, 0.5), [math.nan, 20.0, 0.0, -math.inf])}
     with spinning(params, sim, probe):
         assert probe.set_client.wait_for_service(timeout_sec=10)
         wait_for(lambda: sim._fetched, 10, "the sim to reach ked_params")
         rng = np.random.default_rng(3)
-        futures, good = [], []
+        futures, good = [], {n: [] for n in draws}
         for k in range(1000):
+            name = list(draws)[k % 2]
+            (lo, hi), bads = draws[name]
             bad = k % 3 == 0
-            v = [math.nan, 900.0, -1.0, math.inf][k % 4] if bad else float(rng.uniform(100, 450))
+            v = bads[k % 4] if bad else float(rng.uniform(lo, hi))
             if not bad:
-                good.append(v)
-            req = SetParameters.Request(parameters=[ParamMsg(name="camshaft_speed_rpm",
-                                                             value=value(v))])
+                good[name].append(v)
+            req = SetParameters.Request(parameters=[ParamMsg(name=name, value=value(v))])
             futures.append((bad, probe.set_client.call_async(req)))
         wait_for(lambda: all(f.done() for _, f in futures), 60, "1000 answers")
         for bad, f in futures:
             assert f.result().results[0].successful != bad
-        wait_for(lambda: taken and taken[-1] == good[-1], 20, "the last good value in the sim")
-    assert all(math.isfinite(v) and 0 < v <= 600 for v in taken)
-    assert params.get_parameter("camshaft_speed_rpm").value == good[-1]
+        for name in draws:
+            wait_for(lambda n=name: taken[n] and taken[n][-1] == good[n][-1], 20,
+                     f"the last good {name} in the sim")
+    for name, ((lo, hi), _) in draws.items():
+        assert all(math.isfinite(v) and lo <= v <= hi for v in taken[name])
+        assert params.get_parameter(name).value == good[name][-1]
