@@ -20,6 +20,7 @@ assert os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") == "LOCALHOST", "source s
 
 import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from sensor_msgs.msg import TimeReference  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
@@ -68,11 +69,21 @@ def main() -> None:
         with lock:
             phase.append(time.time() - from_time(m.time_ref))
 
+    inputs: list[tuple[str, dict[str, str]]] = []  # the comparator's input statuses
+
+    def on_diag(m):
+        levels = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}
+        with lock:
+            inputs.extend((levels.get(ord(s.level), "?"), {kv.key: kv.value for kv in s.values})
+                          for s in m.status if s.name == "ked_comparator/input")
+
+    node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 100)
     node.create_subscription(Float64MultiArray, "/comparator/cycle_error", on_err, 100)
     node.create_subscription(TimeReference, "/twin/camshaft/tacho", on_tacho, 100)
     ex = SingleThreadedExecutor()
     ex.add_node(node)
-    threading.Thread(target=ex.spin, daemon=True).start()
+    spin = threading.Thread(target=ex.spin, daemon=True)
+    spin.start()
     t0 = time.time()
     first: dict[str, float] = {}
     total = 0
@@ -84,9 +95,15 @@ def main() -> None:
             if minute == 1:
                 first = dict(rss)
             with lock:
-                e, ph = list(errs), list(phase)
+                e, ph, ins = list(errs), list(phase), list(inputs)
                 errs.clear()
                 phase.clear()
+                inputs.clear()
+            levels = sorted({lv for lv, _ in ins})
+            last = ins[-1][1] if ins else {}
+            refused = {k: v for k, v in last.items() if k not in (
+                "accel_received", "tacho_received", "cycles_compared", "sample_rate_hz")
+                and not k.startswith("last ") and v != "0"}
             total += len(e)
             growth = {k: 100 * (rss[k] / first[k] - 1) for k in rss if k in first}
             dead = [k for k, p in procs.items() if p.poll() is not None]
@@ -94,14 +111,18 @@ def main() -> None:
                                                          for k, v in rss.items())
                   + f" | cycles compared {len(e)} (total {total}), nrmse mean "
                   f"{np.mean(e) if e else float('nan'):.4f} | sim tacho lag "
-                  f"{1e3 * np.mean(ph) if ph else float('nan'):.2f} ms"
+                  f"{1e3 * np.mean(ph) if ph else float('nan'):.2f} ms | input "
+                  f"{'/'.join(levels) or 'no status'}, accel received "
+                  f"{last.get('accel_received', '?')}, refused or skipped: {refused or 'none'}"
                   + (f" | DEAD: {dead}" if dead else ""), flush=True)
     finally:
         for p in procs.values():
             p.terminate()
         for p in procs.values():
             p.wait(timeout=10)
-        ex.shutdown()
+        ex.shutdown(timeout_sec=2.0)
+        spin.join(timeout=2.0)
+        node.destroy_node()
         rclpy.try_shutdown()
 
 

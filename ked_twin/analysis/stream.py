@@ -24,6 +24,7 @@ LONG_CYCLE = "cycles too long (machine stopped?)"
 QUIET_TACHO = "tachometer went quiet"
 RESYNC = "restarts (time jumped back)"
 REFUSED = (NON_FINITE, ABSURD, BACKWARDS, DUPLICATE, BAD_PULSE)
+EXPECTED = (RESYNC,)  # counted, but no fault: a looping replay restarts every loop
 
 
 class CycleStream:

@@ -36,6 +36,11 @@ def run_node(make: Callable[[argparse.Namespace], Node], parser: argparse.Argume
     except ParameterException as e:  # a start-up value the descriptors refuse: say it, exit 2
         print(f"{parser.prog}: {str(e).splitlines()[0]}", file=sys.stderr)
         code = 2
+    except Exception:
+        if rclpy.ok():
+            raise
+        # SIGTERM/SIGINT shut the context down while a callback was publishing: that callback's
+        # error is the shutdown's, not a failure
     finally:
         if node is not None:
             code = getattr(node, "exit_code", code)

@@ -133,6 +133,8 @@ class PlayerNode(Node):
             self.get_logger().error(str(e))
             self.exit_code = 2
         except Exception as e:  # a broken storage file mid-way: say so, stop cleanly
+            if not self.context.ok():
+                return  # shut down (SIGINT, SIGTERM) while publishing: nothing went wrong
             self.get_logger().error(f"{self.path}: replay stopped ({str(e).splitlines()[0]})")
             self.exit_code = 2
         finally:

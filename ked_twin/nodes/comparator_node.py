@@ -40,7 +40,7 @@ from std_srvs.srv import Trigger
 from ..analysis import health, screen
 from ..analysis.compare import TwinCache, compare_cycle
 from ..analysis.recording import ABSURD_ACCEL, RecordingError, make_recording
-from ..analysis.stream import CycleStream
+from ..analysis.stream import EXPECTED, CycleStream
 from . import messages as msgs
 from ._cli import (
     integers_as_doubles,
@@ -202,12 +202,14 @@ class ComparatorNode(Node):
 
     def _diagnose_input(self) -> None:
         now = time.monotonic()
-        h = self.input_status = self.health.status(now, self.faults())
+        faults = self.faults()
+        h = self.input_status = self.health.status(
+            now, {k: v for k, v in faults.items() if k not in EXPECTED})
         values: dict[str, object] = {
             "accel_received": self.received_accel, "tacho_received": self.received_tacho,
             "cycles_compared": self.cycles_compared,
             "sample_rate_hz": self._fs if self._fs is not None else "unknown"}
-        values.update({k: v for k, v in sorted(self.faults().items())})
+        values.update(sorted(faults.items()))
         values.update({f"last {self.health.recent_s:.0f} s: {k}": v
                        for k, v in sorted(h.recent.items())})
         self.pub_diag.publish(msgs.diagnostic("ked_comparator/input", LEVEL[h.level], h.message,
