@@ -125,13 +125,18 @@ def test_close_loop_service_on_live_cycles(tmp_path):
     assert load_machine(out).extra["effect"]["name"] == "process_load"
 
 
-@pytest.mark.parametrize("case", ["random_bytes", "empty_dir", "truncated_50", "no_storage_sqlite"])
+@pytest.mark.parametrize("case", ["missing", "empty_dir", "random_bytes", "random_bytes_sqlite",
+                                  "no_storage", "no_storage_sqlite", "truncated_10",
+                                  "truncated_50", "truncated_90", "truncated_50_sqlite"])
 def test_player_refuses_broken_bags(tmp_path, case):
+    """At open: one line and exit 2; a file that breaks mid-way: one logged line, exit 2."""
     from test.analysis.bad_bags import make
 
     proc = play(make(case, tmp_path))
     _out, err = proc.communicate(timeout=60)
     assert proc.returncode == 2, err
+    said = [ln for ln in err.splitlines() if "bag_player:" in ln or "[ERROR]" in ln]
+    assert len(said) == 1, err
     assert "Traceback" not in err
 
 
