@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import subprocess
 import sys
 import threading
@@ -22,6 +23,7 @@ import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.signals import SignalHandlerOptions  # noqa: E402
 from sensor_msgs.msg import TimeReference  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
@@ -37,12 +39,18 @@ def rss_mb(pid: int) -> float:
     return float("nan")
 
 
+def _interrupt(*_args) -> None:
+    raise KeyboardInterrupt
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--minutes", type=float, default=30.0)
     ap.add_argument("--bag", default=str(ROOT / "bags/nominal_160"))
     a = ap.parse_args()
     py = sys.executable
+    # SIGTERM (a CI timeout, kill) ends the soak like Ctrl-C: the nodes it started are stopped
+    signal.signal(signal.SIGTERM, _interrupt)
     procs = {
         "params": subprocess.Popen([py, "-m", "ked_twin.nodes.param_node"],
                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL),
@@ -55,7 +63,7 @@ def main() -> None:
     procs["player"] = subprocess.Popen([py, "-m", "ked_twin.nodes.bag_player", a.bag, "--loop",
                                         "--wait-for-subscribers", "20"],
                                        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    rclpy.init()
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)  # the signals are ours
     node = rclpy.create_node("soak_probe")
     errs: list[float] = []
     phase: list[float] = []
@@ -115,11 +123,20 @@ def main() -> None:
                   f"{'/'.join(levels) or 'no status'}, accel received "
                   f"{last.get('accel_received', '?')}, refused or skipped: {refused or 'none'}"
                   + (f" | DEAD: {dead}" if dead else ""), flush=True)
+    except KeyboardInterrupt:
+        print("soak stopped early", flush=True)
     finally:
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second signal must not cut this short
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         for p in procs.values():
             p.terminate()
-        for p in procs.values():
-            p.wait(timeout=10)
+        for k, p in procs.items():
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                print(f"{k} did not stop within 10 s of SIGTERM: killed", flush=True)
+                p.kill()
+                p.wait()
         ex.shutdown(timeout_sec=2.0)
         spin.join(timeout=2.0)
         node.destroy_node()

@@ -51,40 +51,57 @@ def not_cam_motion(measured: np.ndarray, twin: np.ndarray, rpm: float) -> str | 
             f"rocker standing still or wrong units, not a cam motion")
 
 
+Cycle = tuple  # (t0, t1, t, a) as stream.CycleStream.ready() hands them out
+
+
 class CycleScreen:
     """Live screening: each cycle's length against the median of the last accepted ones.
 
-    After `settle` consecutive off cycles that agree with each other the machine has changed
-    speed: they become the new reference and the cycle is accepted (counted in speed_steps).
+    A cycle off that reference is held, not judged alone: when the next one is back on it, the
+    held ones were a tachometer glitch (a missing pulse, or the two halves of an extra one);
+    when `settle` held cycles agree with the newest instead, the machine changed speed: they are
+    compared (nothing lost) and the held ones that do not agree were the glitches. Before any
+    reference the same rule makes the first one, so a glitch among the first cycles seen is
+    never compared at a wrong speed.
     """
 
     def __init__(self, history: int = 5, settle: int = 3):
         self._accepted: deque[float] = deque(maxlen=history)
-        self._pending: list[float] = []
+        self._pending: list[Cycle] = []
         self.settle = settle
         self.speed_steps = 0
 
-    def check(self, t0: float, t1: float, t: np.ndarray) -> str | None:
-        """Why the cycle (t0, t1) with samples t must not be compared, or None to compare it."""
-        length = t1 - t0
+    def feed(self, cycle: Cycle) -> tuple[list[Cycle], list[tuple[Cycle, str]]]:
+        """(cycles to compare now, oldest first; cycles left out, with the reason)."""
+        t0, t1, t, _a = cycle
         if t.size > 2 and has_gap(t, t0, t1, float(np.median(np.diff(t)))):
-            return GAP
-        if self._accepted and length_off(length, float(np.median(self._accepted))):
-            self._pending.append(length)
-            recent = self._pending[-self.settle:]
-            med = float(np.median(recent))
-            if len(recent) < self.settle or any(length_off(x, med) for x in recent):
-                return TACHO_GLITCH
-            self._accepted.clear()
-            self._accepted.extend(recent)
+            return [], [(cycle, GAP)]
+        length = t1 - t0
+        if self._accepted and not length_off(length, float(np.median(self._accepted))):
+            glitches = [(c, TACHO_GLITCH) for c in self._pending]
             self._pending.clear()
-            self.speed_steps += 1
-            return None
-        self._pending.clear()
-        self._accepted.append(length)
-        return None
+            self._accepted.append(length)
+            return [cycle], glitches
+        self._pending.append(cycle)
+        agree = [not length_off(_length(c), length) for c in self._pending]
+        if sum(agree) >= self.settle:
+            agreed = [c for c, ok in zip(self._pending, agree, strict=True) if ok]
+            glitches = [(c, TACHO_GLITCH) for c, ok in zip(self._pending, agree, strict=True)
+                        if not ok]
+            self.speed_steps += bool(self._accepted)
+            self._accepted.clear()
+            self._accepted.extend(_length(c) for c in agreed)
+            self._pending.clear()
+            return agreed, glitches
+        if len(self._pending) > 2 * self.settle:  # nothing agrees: give the oldest up
+            return [], [(self._pending.pop(0), TACHO_GLITCH)]
+        return [], []
 
     def reset(self) -> None:
-        """Forget the reference (the stream started over)."""
+        """Forget the reference and what is held (the stream started over)."""
         self._accepted.clear()
         self._pending.clear()
+
+
+def _length(c: Cycle) -> float:
+    return c[1] - c[0]

@@ -174,18 +174,18 @@ class ComparatorNode(Node):
             self.screen.reset()
             self._fs = None
         for cycle in cycles:
-            t0, t1, t, _a = cycle
             steps = self.screen.speed_steps
-            why = self.screen.check(t0, t1, t)
-            if why:
+            compare, skipped = self.screen.feed(cycle)
+            for _c, why in skipped:
                 self.skipped[why] += 1
-                continue
-            if self.screen.speed_steps != steps:
+            if compare and self.screen.speed_steps != steps:
+                t0, t1 = compare[-1][:2]
                 self.get_logger().info(f"the speed changed to {60.0 / (t1 - t0):.1f} rpm: "
                                        f"comparing again")
-            self._note_rate(t)
-            self._work.put(cycle)
-            self.window.append(cycle)
+            for c in compare:
+                self._note_rate(c[2])
+                self._work.put(c)
+                self.window.append(c)
 
     def _note_rate(self, t: np.ndarray) -> None:
         fs = 1.0 / float(np.median(np.diff(t)))

@@ -17,7 +17,7 @@ _CACHE: dict[int, Recording] = {}
 
 def good(seed: int = 1) -> Recording:
     if seed not in _CACHE:
-        _CACHE[seed] = simulate(nominal(), PlantConfig(rpm=300.0, cycles=5, fs=2500.0,
+        _CACHE[seed] = simulate(nominal(), PlantConfig(rpm=300.0, cycles=6, fs=2500.0,
                                                        seed=seed))
     r = _CACHE[seed]
     return Recording(r.t.copy(), r.a_t.copy(), r.tacho.copy(), r.source)

@@ -12,54 +12,91 @@ from ked_twin.analysis.screen import GAP, TACHO_GLITCH, CycleScreen
 
 
 def run(pulses, fs=2000.0, holes=()):
-    """Reasons (None = compared) for each cycle between consecutive pulses."""
+    """{cycle start: reason} of the cycles left out, and the starts compared, in their order."""
     t = np.arange(pulses[0] - 0.01, pulses[-1] + 0.01, 1.0 / fs)
     for a, b in holes:
         t = t[(t < a) | (t > b)]
     s = CycleScreen()
-    return [s.check(t0, t1, t[(t >= t0 - 0.002) & (t <= t1 + 0.002)])
-            for t0, t1 in itertools.pairwise(pulses)], s
+    compared, left_out = [], {}
+    for t0, t1 in itertools.pairwise(pulses):
+        sel = (t >= t0 - 0.002) & (t <= t1 + 0.002)
+        ok, bad = s.feed((t0, t1, t[sel], np.zeros(sel.sum())))
+        compared += [round(c[0], 6) for c in ok]
+        left_out.update({round(c[0], 6): why for c, why in bad})
+    return compared, left_out, s
 
 
-def test_missing_pulse_skipped_then_compared_again():
-    p = list(np.arange(8) * 0.2)
+def starts(pulses, skip=()):
+    return [round(p, 6) for i, p in enumerate(pulses[:-1]) if i not in skip]
+
+
+def test_missing_pulse_left_out_the_rest_compared_in_order():
+    p = list(np.arange(9) * 0.2)
     del p[4]
-    reasons, _ = run(p)
-    assert reasons == [None, None, None, TACHO_GLITCH, None, None]
+    compared, left_out, _ = run(p)
+    assert left_out == {0.6: TACHO_GLITCH}
+    assert compared == starts(p, skip={3})
 
 
-def test_extra_pulse_skips_both_halves():
+def test_extra_pulse_leaves_out_both_halves():
     p = sorted([*list(np.arange(8) * 0.2), 0.67])
-    reasons, _ = run(p)
-    assert reasons == [None, None, None, TACHO_GLITCH, TACHO_GLITCH, None, None, None]
+    compared, left_out, _ = run(p)
+    assert left_out == {0.6: TACHO_GLITCH, 0.67: TACHO_GLITCH}
+    assert compared == starts(p, skip={3, 4})
 
 
-def test_speed_step_is_followed_after_settling():
+def test_extra_pulse_at_half_a_cycle_is_no_new_speed():
+    p = sorted([*list(np.arange(8) * 0.2), 0.7])
+    _, left_out, s = run(p)
+    assert left_out == {0.6: TACHO_GLITCH, 0.7: TACHO_GLITCH} and s.speed_steps == 0
+
+
+def test_glitch_in_the_first_cycle_seen_is_never_compared():
+    p = [0.0, 0.4, 0.6, 0.8, 1.0, 1.2]  # the pulse at 0.2 missing
+    compared, left_out, _ = run(p)
+    assert left_out == {0.0: TACHO_GLITCH}
+    assert compared == starts(p, skip={0})
+
+
+def test_glitch_before_any_reference_left_out_the_others_compared():
+    p = [0.0, 0.2, 0.4, 0.8, 1.0, 1.2]  # the pulse at 0.6 missing, third cycle seen
+    compared, left_out, _ = run(p)
+    assert left_out == {0.4: TACHO_GLITCH}
+    assert compared == starts(p, skip={2})
+
+
+def test_speed_step_compares_every_cycle_after_it():
     p = list(np.cumsum([0.0] + [0.2] * 4 + [0.15] * 6))  # 300 -> 400 rpm at once
-    reasons, s = run(p)
-    assert reasons == [None] * 4 + [TACHO_GLITCH] * 2 + [None] * 4
+    compared, left_out, s = run(p)
+    assert left_out == {} and compared == starts(p)
     assert s.speed_steps == 1
 
 
-def test_gap_of_dropped_samples_skipped():
-    reasons, _ = run(list(np.arange(5) * 0.2), holes=[(0.45, 0.46)])
-    assert reasons == [None, None, GAP, None]
+def test_gap_of_dropped_samples_left_out():
+    p = list(np.arange(6) * 0.2)
+    compared, left_out, _ = run(p, holes=[(0.45, 0.46)])
+    assert left_out == {0.4: GAP}
+    assert compared == starts(p, skip={2})
 
 
 def test_half_rate_is_no_gap():
     t = np.concatenate([np.arange(0.0, 0.1, 1e-3), np.arange(0.1, 0.2, 2e-3)])
-    assert CycleScreen().check(0.0, 0.19, t) is None
+    s = CycleScreen()
+    assert s.feed((0.0, 0.19, t, t))[1] == []
 
 
 @settings(max_examples=100, deadline=None)
 @given(st.lists(st.floats(0.05, 5.0), min_size=1, max_size=40))
-def test_any_cycle_lengths_give_a_reason_or_none(lengths):
+def test_every_cycle_compared_once_or_left_out_once(lengths):
     s = CycleScreen()
-    t0 = 0.0
+    t0, seen = 0.0, []
     for L in lengths:
-        t = np.linspace(t0, t0 + L, 50)
-        assert s.check(t0, t0 + L, t) in (None, TACHO_GLITCH)
+        ok, bad = s.feed((t0, t0 + L, np.linspace(t0, t0 + L, 50), None))
+        seen += [c[0] for c in ok] + [c[0] for c, _ in bad]
+        assert all(why == TACHO_GLITCH for _, why in bad)
         t0 += L
+    assert len(set(seen)) == len(seen)
+    assert len(seen) >= len(lengths) - 2 * s.settle - 1  # at most a few still held
 
 
 def test_not_cam_motion_names_dead_sensor_and_wrong_units():

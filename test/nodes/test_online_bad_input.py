@@ -108,15 +108,14 @@ def test_handled_input_is_compared_at_its_own_speed(tmp_path, case):
         assert {round(c.rpm / 30) for c in comp.results} == {10, 11}  # 300 and 330 rpm
 
 
-@pytest.mark.parametrize("case,cycles", [("too_short", 1), ("only_dwell", 0)])
-def test_short_recordings_give_only_their_whole_cycles(tmp_path, case, cycles):
+@pytest.mark.parametrize("case", ["too_short", "only_dwell"])
+def test_short_recordings_compare_nothing(tmp_path, case):
+    """One whole cycle (or none) cannot be told from a glitch: nothing is compared."""
     bag = make(case, tmp_path)
     with ros_context():
         comp, probe = ComparatorNode(), DiagProbe()
         with spinning(comp, probe):
             replay(bag, probe, (), lambda: comp.received_accel > 0)
             time.sleep(1.0)  # what was cut would be compared by now
-            if cycles:
-                wait_for(lambda: comp.cycles_compared == cycles, 10, "the whole cycle")
-    assert comp.cycles_compared == cycles
-    assert all(c.nrmse < 0.05 for c in comp.results)
+    assert comp.cycles_compared == 0
+    assert not probe.find("ked_comparator", ERROR, "")
