@@ -53,17 +53,20 @@ class InputHealth:
         recent = dict(counts - base)
         if self.first is None:
             return Health(STALE, "waiting for /rocker/accel and /camshaft/tacho", recent)
-        since_a = now - (self.first if self.last_accel is None else self.last_accel)
-        since_t = now - (self.first if self.last_tacho is None else self.last_tacho)
+        last_a = self.first if self.last_accel is None else self.last_accel
+        last_t = self.first if self.last_tacho is None else self.last_tacho
+        since_a, since_t = now - last_a, now - last_t
         a_quiet, t_quiet = since_a > self.accel_stale_s, since_t > self.tacho_stale_s
-        if a_quiet and t_quiet:
-            return Health(STALE, f"no input for {min(since_a, since_t):.0f} s", recent)
-        if t_quiet:
+        # one sensor is silent only while the other one runs on: both stopping together (the
+        # end of a replay, a machine switched off) is no input, not a fault
+        if t_quiet and not a_quiet:
             return Health(ERROR, f"tachometer silent for {since_t:.0f} s while the accelerometer "
                                  f"runs: no cycles to compare", recent)
-        if a_quiet:
+        if a_quiet and last_t > last_a + self.accel_stale_s / 2:
             return Health(ERROR, f"accelerometer silent for {since_a:.0f} s while the tachometer "
                                  f"runs (wrong message type on /rocker/accel?)", recent)
+        if a_quiet:
+            return Health(STALE, f"no input for {min(since_a, since_t):.0f} s", recent)
         if recent:
             said = ", ".join(f"{n} {k}" for k, n in sorted(recent.items()))
             return Health(WARN, f"in the last {self.recent_s:.0f} s: {said}", recent)

@@ -32,10 +32,13 @@ def test_one_sensor_silent_is_an_error_naming_it():
     assert s.level == ERROR and "accelerometer silent" in s.message
 
 
-def test_both_silent_is_stale():
+def test_both_stopping_together_is_stale_never_an_error():
+    """The end of a replay: samples and pulses stop at once; at 30 rpm pulses come every 2 s."""
     h = InputHealth()
-    feed(h, 0.0, 1.0)
-    assert h.status(20.0, {}).level == STALE
+    feed(h, 0.0, 10.0, dt=1.0)
+    for now in (10.5, 12.5, 14.0, 16.0, 30.0):
+        assert h.status(now, {}).level in (STALE, "OK"), now
+    assert h.status(30.0, {}).level == STALE
 
 
 def test_faults_warn_while_recent_then_clear():
