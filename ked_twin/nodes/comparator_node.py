@@ -136,6 +136,7 @@ class ComparatorNode(Node):
         return SetParametersResult(successful=True)
 
     def _on_accel(self, raw: bytes) -> None:
+        self.health.accel(time.monotonic())  # once a wake-up: the drain below is one arrival
         self._accel(raw)
         # At 20 kHz the executor's cost per wake-up is the bottleneck: drain what is queued with
         # the same take the executor itself makes (rclpy.executors._take_subscription).
@@ -149,7 +150,6 @@ class ComparatorNode(Node):
 
     def _accel(self, raw: bytes) -> None:
         self.received_accel += 1
-        self.health.accel(time.monotonic())
         try:
             t, a = msgs.ImuCdr.parse(raw)
         except Exception:  # a malformed message is counted, never raised into the executor
