@@ -20,8 +20,8 @@ import numpy as np
 
 from .analysis import report as rep
 from .analysis import screen
-from .analysis.compare import complete_cycles, twin_cycle
-from .analysis.identify import N_GRID, Identification, identify, split_cycles
+from .analysis.compare import complete_cycles
+from .analysis.identify import N_GRID, Evaluator, Identification, identify, split_cycles
 from .analysis.recording import Recording, RecordingError, read_recording
 from .analysis.residual import describe, signature
 from .model.machine import ConfigError, Machine, load_machine
@@ -73,8 +73,8 @@ def analyse_recording(rec: Recording, m: Machine, source: str,
         raise InputError(f"{source}: {cycles.shape[0]} whole cycle(s) between tachometer "
                          f"pulses; need one to fit and one to evaluate")
     data = split_cycles(cycles, rpms)
-    why = screen.not_cam_motion(data.fit_mean, twin_cycle(m, data.rpm_fit).ddgamma5,
-                                data.rpm_fit)
+    ev_fit = Evaluator(m, data.rpm_fit)
+    why = screen.not_cam_motion(data.fit_mean, ev_fit.nominal, data.rpm_fit)
     if why:
         raise InputError(f"{source}: {why}; nothing to analyse")
     if abs(data.rpm_eval / data.rpm_fit - 1) > 0.02:
@@ -82,7 +82,7 @@ def analyse_recording(rec: Recording, m: Machine, source: str,
                      f"cycles, {data.rpm_eval:.1f} on evaluated): each part is compared with the "
                      f"twin at its own speed")
     t0 = time.perf_counter()
-    ident = identify(m, data, progress)
+    ident = identify(m, data, progress, ev_fit=ev_fit)
     if data.spread > NO_REPEAT_SPREAD and not ident.evaluator_fit.nominal_periodic:
         notes.append(f"the machine does not repeat its cycle at this speed: cycles differ by "
                      f"{100 * data.spread:.1f} % (rms); no effect is blamed for that")

@@ -182,7 +182,7 @@ def _lsq(cols: list[np.ndarray], r: np.ndarray) -> tuple[np.ndarray, float]:
 
 def fit_scalar(ev, target, name, pname, lo, hi, log=True, n_grid=8):
     def cost(v):
-        return float(np.sum((ev.predict(Effect(name, {pname: v})) - target) ** 2))
+        return _sse(ev, target, name, {pname: v})
 
     grid = np.geomspace(lo, hi, n_grid) if log else np.linspace(lo, hi, n_grid)
     costs = [cost(v) for v in grid]
@@ -249,11 +249,13 @@ def fit_gravity(ev, target):
     return {"phase": float(math.atan2(-w, u) % TWO_PI)}
 
 
-def _window_grid(ev, target, name, pnames, size_name, probe, windows, size_hi):
+def _grid_linear(ev, target, name, pnames, size_name, probe, grid, size_hi):
+    """Over a grid of the positional or discrete parameters, the size on its linear
+    sensitivity: the grid point and size that fit the residual best."""
     r = target - ev.nominal
     best = None
-    for a, b in windows:
-        fixed = dict(zip(pnames, (a, b), strict=True))
+    for values in grid:
+        fixed = dict(zip(pnames, values, strict=True))
         s = _linear(ev, lambda v, fixed=fixed: Effect(name, {size_name: v, **fixed}), probe)
         (c,), sse = _lsq([s], r)
         if best is None or sse < best[0]:
@@ -310,7 +312,7 @@ def fit_process_load(ev, target):
 
 def fit_profile(ev, target):
     windows = [(c, w) for c in range(0, 360, 5) for w in (8.0, 16.0, 32.0)]
-    p = _window_grid(ev, target, "cam_profile_error", ["center_deg", "width_deg"], "height",
+    p = _grid_linear(ev, target, "cam_profile_error", ["center_deg", "width_deg"], "height",
                      1e-3, windows, 5e-3)
     c, w = p["center_deg"], p["width_deg"]
     return _coordinate(ev, target, "cam_profile_error", p, {
@@ -319,17 +321,8 @@ def fit_profile(ev, target):
 
 
 def fit_meshing(ev, target):
-    r = target - ev.nominal
-    best = None
-    for element in (1, 2, 4):
-        for teeth in range(10, 61):
-            fixed = {"teeth": teeth, "element": element}
-            s = _linear(ev, lambda a, fixed=fixed: Effect("belt_meshing",
-                                                          {"amplitude": a, **fixed}), 1e-4)
-            (c,), sse = _lsq([s], r)
-            if best is None or sse < best[0]:
-                best = (sse, {"amplitude": float(c), **fixed})
-    p = best[1]
+    p = _grid_linear(ev, target, "belt_meshing", ["element", "teeth"], "amplitude", 1e-4,
+                     [(e, t) for e in (1, 2, 4) for t in range(10, 61)], 2e-3)
     # a negative amplitude is the same error half a tooth on: keep the sign the fit wants
     q = _refine(ev, target, "belt_meshing", ["amplitude"], [p["amplitude"]], [-2e-3], [2e-3],
                 {"teeth": p["teeth"], "element": p["element"]}, max_nfev=15)
@@ -371,10 +364,13 @@ class Identification:
 
 
 def identify(m: Machine, data: CycleData, progress: Callable[[str], None] | None = None,
-             candidates: tuple[str, ...] = effects.NAMES) -> Identification:
-    """Fit every candidate on data.fit, score on data.eval, choose by the held-out margin."""
+             candidates: tuple[str, ...] = effects.NAMES,
+             ev_fit: Evaluator | None = None) -> Identification:
+    """Fit every candidate on data.fit, score on data.eval, choose by the held-out margin.
+
+    ev_fit: the Evaluator of m at data.rpm_fit, when the caller has built it already."""
     say = progress or (lambda s: print(s, file=sys.stderr))
-    ev_fit = Evaluator(m, data.rpm_fit)
+    ev_fit = ev_fit or Evaluator(m, data.rpm_fit)
     ev_eval = ev_fit if abs(data.rpm_eval - data.rpm_fit) < 1e-3 else Evaluator(m, data.rpm_eval)
     target = data.fit_mean
     nom_fit = nrmse(data.fit, ev_fit.nominal)

@@ -45,11 +45,15 @@ def write_json(path: Path, report: dict) -> None:
     path.write_text(json.dumps(report, indent=2, allow_nan=True) + "\n")
 
 
-def write_augmented(path: Path, m: Machine, ident: Identification) -> None:
+def augmented_yaml(m: Machine, ident: Identification) -> str:
     """The nominal machine plus the chosen effect, as a YAML the twin loads (machine_config)."""
     d = machine_with_effect(m, ident.chosen.effect if ident.chosen else None).to_dict()
+    return yaml.safe_dump(d, sort_keys=False)
+
+
+def write_augmented(path: Path, m: Machine, ident: Identification) -> None:
     path.write_text("# the nominal machine with the effect close_loop found\n"
-                    + yaml.safe_dump(d, sort_keys=False))
+                    + augmented_yaml(m, ident))
 
 
 def write_figures(prefix: Path, ident: Identification) -> list[Path]:

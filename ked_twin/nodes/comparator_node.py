@@ -127,12 +127,13 @@ class ComparatorNode(Node):
             why = why_not_in(name, value, 0.0, 100.0, "(NRMSE)")
             if why:
                 return SetParametersResult(successful=False, reason=why)
-        both = {n: new[n] if n in new else self.get_parameter(n).value
-                for n in THRESHOLDS if n in new or self.has_parameter(n)}
-        if new and len(both) == 2 and both["warn_nrmse"] > both["error_nrmse"]:
-            return SetParametersResult(successful=False, reason=(
-                f"warn_nrmse ({both['warn_nrmse']}) must not exceed error_nrmse "
-                f"({both['error_nrmse']})"))
+        if new:
+            def value(n):  # the one being set, else the current one (None while declaring)
+                return new.get(n, self.get_parameter(n).value if self.has_parameter(n) else None)
+            warn, err = value("warn_nrmse"), value("error_nrmse")
+            if warn is not None and err is not None and warn > err:
+                return SetParametersResult(successful=False, reason=(
+                    f"warn_nrmse ({warn}) must not exceed error_nrmse ({err})"))
         return SetParametersResult(successful=True)
 
     def _on_accel(self, raw: bytes) -> None:
@@ -244,10 +245,8 @@ class ComparatorNode(Node):
     def _close_loop(self, cycles) -> None:
         import json
 
-        import yaml
-
+        from ..analysis.report import augmented_yaml
         from ..close_loop import InputError, analyse_recording
-        from ..model.effects import machine_with_effect
 
         try:
             t = np.concatenate([c[2] for c in cycles])
@@ -259,9 +258,7 @@ class ComparatorNode(Node):
                                                     progress=lambda _s: None)
             self.last_report = report
             self.pub_report.publish(String(data=json.dumps(report)))
-            aug = machine_with_effect(self.machine,
-                                      ident.chosen.effect if ident.chosen else None)
-            text = yaml.safe_dump(aug.to_dict(), sort_keys=False)
+            text = augmented_yaml(self.machine, ident)
             self.pub_machine.publish(String(data=text))
             path = self.get_parameter("augmented_config_path").value
             if path:
