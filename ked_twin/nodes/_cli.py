@@ -17,6 +17,8 @@ from rclpy.utilities import remove_ros_args
 
 from ..model.machine import ConfigError, Machine, load_machine
 
+SPIN_WAIT_S = 0.25  # s, the longest a node waits before it rechecks for shutdown
+
 
 def run_node(make: Callable[[argparse.Namespace], Node], parser: argparse.ArgumentParser,
              args: list[str] | None = None) -> int:
@@ -28,7 +30,12 @@ def run_node(make: Callable[[argparse.Namespace], Node], parser: argparse.Argume
     code = 0
     try:
         node = make(ns)
-        rclpy.spin(node)
+        executor = rclpy.get_global_executor()
+        executor.add_node(node)
+        while executor.context.ok():
+            # rclpy.spin waits without a timeout: when the signal's shutdown misses the wake-up,
+            # a node without timers (ked_params) never sees it. A bounded wait rechecks.
+            executor.spin_once(timeout_sec=SPIN_WAIT_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except SystemExit as e:
