@@ -49,8 +49,11 @@ def _stamp(h) -> float:
     return h.stamp.sec + 1e-9 * h.stamp.nanosec
 
 
-def read_recording(path: str | Path) -> Recording:
-    """Read a rosbag2 directory (sqlite3 or mcap) into a Recording."""
+def read_recording(path: str | Path, accel_topic: str = ACCEL_TOPIC,
+                   tacho_topic: str = TACHO_TOPIC) -> Recording:
+    """Read a rosbag2 directory (sqlite3 or mcap) into a Recording.
+
+    The topics default to INTERFACE.md's; a field recording has them under a namespace."""
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
@@ -63,21 +66,24 @@ def read_recording(path: str | Path) -> Recording:
     try:
         with AnyReader([p], default_typestore=ts) as reader:
             conns = {c.topic: c for c in reader.connections}
-            for topic, typ in ((ACCEL_TOPIC, ACCEL_TYPE), (TACHO_TOPIC, TACHO_TYPE)):
+            for topic, typ in ((accel_topic, ACCEL_TYPE), (tacho_topic, TACHO_TYPE)):
                 if topic not in conns:
-                    what = "tachometer" if topic == TACHO_TOPIC else "accelerometer"
-                    raise RecordingError(f"{p}: no {what} topic {topic}")
+                    what = "tachometer" if topic == tacho_topic else "accelerometer"
+                    has = ", ".join(f"{c.topic} ({c.msgtype})" for c in conns.values())
+                    opt = "--tacho-topic" if topic == tacho_topic else "--accel-topic"
+                    raise RecordingError(f"{p}: no {what} topic {topic} (the bag has: "
+                                         f"{has or 'no topics'}; name another with {opt})")
                 if conns[topic].msgtype != typ:
                     raise RecordingError(f"{p}: {topic} has type {conns[topic].msgtype}, "
                                          f"expected {typ}")
-            for conn, _, raw in reader.messages(connections=[conns[ACCEL_TOPIC],
-                                                             conns[TACHO_TOPIC]]):
+            for conn, _, raw in reader.messages(connections=[conns[accel_topic],
+                                                             conns[tacho_topic]]):
                 try:
                     msg = reader.deserialize(raw, conn.msgtype)
                 except Exception:  # one malformed message: skipped and said, not fatal
                     malformed += 1
                     continue
-                if conn.topic == ACCEL_TOPIC:
+                if conn.topic == accel_topic:
                     t.append(_stamp(msg.header))
                     a.append(msg.linear_acceleration.x)
                 else:

@@ -33,6 +33,18 @@ def length_off(length: float, reference: float) -> bool:
     return abs(length / reference - 1.0) > GLITCH_TOL
 
 
+def glitches(lengths: np.ndarray, k: int = 2) -> np.ndarray:
+    """Which cycles of a recording are tachometer glitches: more than GLITCH_TOL off the median
+    of their k neighbours on each side (a missing pulse doubles one cycle, an extra one splits
+    it; a change of speed moves all the following cycles and so their neighbours too)."""
+    n = lengths.size
+    out = np.zeros(n, dtype=bool)
+    for i in range(n):
+        nb = np.concatenate([lengths[max(0, i - k):i], lengths[i + 1:i + 1 + k]])
+        out[i] = nb.size > 0 and length_off(float(lengths[i]), float(np.median(nb)))
+    return out
+
+
 def has_gap(t: np.ndarray, t0: float, t1: float, dt: float) -> bool:
     """True when the samples covering [t0, t1] have a hole longer than GAP_FACTOR * dt."""
     return largest_gap(t, t0, t1) > GAP_FACTOR * dt

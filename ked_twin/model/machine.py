@@ -92,6 +92,7 @@ class Machine:
             "operating_speeds_rpm": list(self.operating_speeds_rpm),
             **({"rigid_drive": True} if self.rigid_drive else {}),
             **({"effect": self.extra["effect"]} if "effect" in self.extra else {}),
+            **({"effects": self.extra["effects"]} if self.extra.get("effects") else {}),
         }
 
 
@@ -199,9 +200,12 @@ def machine_from_dict(d: Any) -> Machine:
         cam_law=parse_cam_law(d.get("cam_law")),
         operating_speeds_rpm=tuple(float(s) for s in speeds),
         rigid_drive=bool(d.get("rigid_drive", False)),
-        extra={"effect": d["effect"]} if d.get("effect") is not None else {},
+        extra={k: d[k] for k in ("effect", "effects") if d.get(k) is not None},
     )
     _check_positive(m)
+    from .effects import from_machine  # the effects a file carries are validated with it
+
+    from_machine(m)
     return m
 
 

@@ -245,8 +245,8 @@ class ComparatorNode(Node):
     def _close_loop(self, cycles) -> None:
         import json
 
-        from ..analysis.report import augmented_yaml
-        from ..close_loop import InputError, analyse_recording
+        from ..analysis.pipeline import InputError
+        from ..analysis.report import analyse_recordings, augmented_yaml
 
         try:
             t = np.concatenate([c[2] for c in cycles])
@@ -254,8 +254,8 @@ class ComparatorNode(Node):
             t, idx = np.unique(t, return_index=True)
             tacho = np.array([c[0] for c in cycles] + [cycles[-1][1]])
             rec = make_recording(t, a[idx], tacho, "live window")
-            ident, report, line = analyse_recording(rec, self.machine, "live window",
-                                                    progress=lambda _s: None)
+            ident, report, line = analyse_recordings([(rec, "live window")], self.machine,
+                                                     progress=lambda _s: None)
             self.last_report = report
             self.pub_report.publish(String(data=json.dumps(report)))
             text = augmented_yaml(self.machine, ident)

@@ -1,0 +1,223 @@
+"""The evaluator: a machine at a speed, on a branch, seen through the tachometer.
+
+It gives the twin's rocker acceleration on the measured cycles' grid (n uniform instants from
+the tachometer pulse, which fires at cam angle `offset` rad) for any set of added effects,
+warm-started from the branch's own steady state so that a fit never jumps to another branch.
+`View` puts effects already chosen underneath (what forward selection fits on top of), `Stack`
+joins several experiments (speeds, recordings) into one long cycle: the fitters see the same
+interface in every case. Accelerations in rad/s^2 (a_t / R_a).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from ..model import effects as fx
+from ..model.branches import Branch, find_branches, transient
+from ..model.effects import Effect, Effects
+from ..model.integrate import C, SteadyState, steady_state
+from ..model.machine import Machine
+
+TWO_PI = 2.0 * math.pi
+
+
+def grid_size(rpm: float, fs: float) -> int:
+    """Points per cycle of the comparison grid: about one per sample, 360 .. 4096."""
+    return int(np.clip(round(min(fs, 5000.0) * 60.0 / rpm), 360, 4096))
+
+
+def lowpass(x: np.ndarray, keep: int | None) -> np.ndarray:
+    """Keep the first `keep` harmonics of periodic cycles (zero phase); None keeps all."""
+    if keep is None:
+        return x
+    X = np.fft.rfft(x, axis=-1)
+    X[..., keep:] = 0
+    return np.fft.irfft(X, x.shape[-1], axis=-1)
+
+
+def align(rec: np.ndarray, rpm: float, offset: float, n: int) -> tuple[np.ndarray, ...]:
+    """(ddgamma5, gamma5, cam angle from the pulse) of a steady cycle on n instants from the
+    instant alpha2 = offset (mod 2 pi). rec: rows of integrate.COLS over one cycle from t = 0."""
+    T = 60.0 / rpm
+    t = rec[:, C["t"]] - rec[0, C["t"]]
+    a2 = rec[:, C["alpha2"]]
+    target = math.ceil((a2[0] - offset) / TWO_PI) * TWO_PI + offset
+    t_c = float(np.interp(target, a2, t)) if a2[-1] >= target else 0.0
+    tau = np.mod(t - t_c, T)
+    order = np.argsort(tau)
+    tau = tau[order]
+    grid = np.arange(n) * T / n
+    acc = np.interp(grid, tau, rec[order, C["ddgamma5"]], period=T)
+    g5 = np.interp(grid, tau, rec[order, C["gamma5"]], period=T)
+    cam = np.interp(grid, tau, np.mod(a2[order] - target, TWO_PI) + offset, period=T)
+    return acc, g5, np.mod(cam, TWO_PI)
+
+
+class Evaluator:
+    """Machine m (with the effects its file carries) at rpm on one branch, on an n-point grid."""
+
+    def __init__(self, m: Machine, rpm: float, n: int, branch: Branch | None = None,
+                 offset: float = 0.0, branches: list[Branch] | None = None,
+                 lowpass: int | None = None):
+        self.m, self.rpm, self.n, self.offset = m, rpm, n, offset
+        self.lowpass = lowpass
+        self.own: Effects = fx.from_machine(m)
+        if branch is None:
+            m0, p, nodes = fx.apply(m, rpm, self.own)
+            branches = branches or find_branches(m0, rpm, p, nodes)
+            branch = branches[0]
+        self.branches = branches or [branch]
+        self.branch = branch
+        self.x0 = branch.x0
+        self.evals = 0
+        self._cache: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._rows: dict[tuple, np.ndarray] = {(): branch.steady.cycle}
+        self.set_offset(offset)
+
+    # the branch's own cycle: the nominal of this evaluator
+    @property
+    def nominal_periodic(self) -> bool:
+        return self.branch.periodic
+
+    @property
+    def nominal_change(self) -> float:
+        return self.branch.change
+
+    def set_offset(self, offset: float) -> None:
+        """Re-align to a tachometer at cam angle `offset` rad (cheap: no model run)."""
+        self.offset = offset
+        self._cache.clear()
+        self.nominal, self.gamma5, self.alpha2 = self.predict_all(())
+
+    def nominal_at(self, offset: float) -> np.ndarray:
+        """The branch's cycle seen from a tachometer at `offset` rad (for the offset search)."""
+        return self.predict_at((), offset)
+
+    def rows(self, effects: Effects) -> np.ndarray:
+        """One steady cycle (rows of COLS) of the machine with effects, on this branch."""
+        key = _key(effects)
+        hit = self._rows.get(key)
+        if hit is not None:
+            return hit
+        self.evals += 1
+        dyn = tuple(e for e in effects if e.name not in fx.MEASUREMENT)
+        if _key(dyn) != key:
+            out = self.rows(dyn)
+        else:
+            m2, p, nodes = fx.apply(self.m, self.rpm, self.own + dyn)
+            ss = steady_state(m2, self.rpm, p=p, tab=nodes, x0=self.x0, max_newton=6,
+                              check_cycles=2)
+            if ss.change > max(5e-3, 3 * self.nominal_change):
+                ss = _better(ss, m2, self.rpm, p, nodes, self.x0)
+            out = ss.cycle
+        if len(self._rows) > 4096:
+            self._rows = {(): self._rows[()]}
+        self._rows[key] = out
+        return out
+
+    def predict_all(self, effects: Effects) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(a_t / R_a, gamma5, cam angle) on the grid with the effects added."""
+        key = _key(effects)
+        hit = self._cache.get(key)
+        if hit is None:
+            acc, g5, cam = align(self.rows(effects), self.rpm, self.offset + _extra(effects),
+                                 self.n)
+            a = fx.measure(self.own + tuple(effects), g5, acc, self.m.R_a) / self.m.R_a
+            a = lowpass(a, self.lowpass)
+            if len(self._cache) > 4096:
+                self._cache.clear()
+            hit = self._cache[key] = (a, g5, cam)
+        return hit
+
+    def predict(self, effects: Effect | Effects | None) -> np.ndarray:
+        """What the accelerometer reads / R_a (rad/s^2) with the effects added."""
+        return self.predict_all(fx.as_effects(effects))[0]
+
+    def predict_at(self, effects: Effects, offset: float) -> np.ndarray:
+        """predict() seen from a tachometer at another offset (no cache: the offset search)."""
+        acc, g5, _ = align(self.rows(effects), self.rpm, offset + _extra(effects), self.n)
+        return lowpass(fx.measure(self.own + tuple(effects), g5, acc, self.m.R_a) / self.m.R_a,
+                       self.lowpass)
+
+    def column(self, effects: Effects, col: str) -> np.ndarray:
+        """A column of the model's cycle (integrate.COLS) on the grid, with effects added."""
+        rec = self.rows(effects)
+        acc_col = rec.copy()
+        acc_col[:, C["ddgamma5"]] = rec[:, C[col]]
+        return align(acc_col, self.rpm, self.offset, self.n)[0]
+
+
+def _better(ss: SteadyState, m: Machine, rpm: float, p, nodes, x0) -> SteadyState:
+    """Far from the branch's orbit after a warm start: let the machine settle from there first
+    (a parameter change, as continuation), never from rest (which may land on another branch)."""
+    x = transient(m, rpm, x0, 20.0, p, nodes)
+    ss2 = steady_state(m, rpm, p=p, tab=nodes, x0=x, max_newton=8, check_cycles=2)
+    return ss2 if ss2.change < ss.change else ss
+
+
+def _extra(effects: Effects) -> float:
+    """The tachometer correction (rad) a tacho_offset nuisance in effects adds."""
+    return sum(math.radians(e.parameters["deg"]) for e in effects if e.name == "tacho_offset")
+
+
+def _key(effects: Sequence[Effect]) -> tuple:
+    return tuple((e.name, *sorted(e.parameters.items())) for e in effects)
+
+
+class View:
+    """An evaluator with effects already underneath: predict(e) is the model with base + e."""
+
+    def __init__(self, ev: Evaluator, base: Effects = ()):
+        self.ev, self.base = ev, tuple(base)
+        self.m = ev.m
+        self.nominal, self.gamma5, self.alpha2 = ev.predict_all(self.base)
+
+    @property
+    def evals(self) -> int:
+        return self.ev.evals
+
+    def features(self, fn) -> np.ndarray:
+        """fn(view) -> regressor on this grid (the fitters' cheap screens)."""
+        return fn(self)
+
+    def predict(self, effect: Effect | Effects | None) -> np.ndarray:
+        added = tuple(e for e in fx.as_effects(effect))
+        names = {e.name for e in added}
+        return self.ev.predict(tuple(e for e in self.base if e.name not in names) + added)
+
+
+class Stack:
+    """Several experiments as one: predictions concatenated, each block divided by `scale`
+    (its measured rms relative to the first's), so that a fast speed does not outweigh a
+    slow one."""
+
+    def __init__(self, views: Sequence[View], scales: Sequence[float]):
+        self.views, self.scales = list(views), [float(s) for s in scales]
+        self.m = self.views[0].m
+        self.nominal = self._cat([v.nominal for v in self.views])
+        self.gamma5 = np.concatenate([v.gamma5 for v in self.views])
+        self.alpha2 = np.concatenate([v.alpha2 for v in self.views])
+
+    def _cat(self, parts: list[np.ndarray]) -> np.ndarray:
+        return np.concatenate([p / s for p, s in zip(parts, self.scales, strict=True)])
+
+    @property
+    def evals(self) -> int:
+        return sum(v.evals for v in self.views)
+
+    def predict(self, effect: Effect | Effects | None) -> np.ndarray:
+        return self._cat([v.predict(effect) for v in self.views])
+
+    def features(self, fn) -> np.ndarray:
+        return self._cat([fn(v) for v in self.views])
+
+    def split(self, x: np.ndarray) -> list[np.ndarray]:
+        """A concatenated array back into its experiments' blocks (scaled back)."""
+        out, i = [], 0
+        for v, s in zip(self.views, self.scales, strict=True):
+            out.append(x[i:i + v.nominal.size] * s)
+            i += v.nominal.size
+        return out

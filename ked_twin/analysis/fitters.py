@@ -1,0 +1,310 @@
+"""Fitting one effect on top of a model: a global search the residual drives, then a local one.
+
+Each fitter takes `ev` (an evaluation.View or Stack: `.nominal` is the model so far, `.predict(e)`
+the model with effect e added) and the target (the mean of the fitted cycles, rad/s^2), and
+returns the effect's parameters. Positional and discrete parameters (window, centre, width,
+order, teeth, element) are searched globally: cheap screens (regressors built from the model's
+own trajectory, or superposed sector responses) rank the whole range, the best few are sized on
+their linear sensitivity, and the best of those on the full model is refined locally. Bounds are
+the effect's own (effects.SPECS).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+from scipy.optimize import least_squares, minimize_scalar
+
+from ..model.effects import Effect, bounds
+
+TWO_PI = 2.0 * math.pi
+
+
+def sse(ev, target: np.ndarray, name: str, params: dict[str, float]) -> float:
+    """Sum of squared errors of the model with the effect against the target."""
+    return float(np.sum((ev.predict(Effect(name, params)) - target) ** 2))
+
+
+def _lsq(cols: list[np.ndarray], r: np.ndarray) -> tuple[np.ndarray, float]:
+    A = np.column_stack(cols)
+    coef, *_ = np.linalg.lstsq(A, r, rcond=None)
+    return coef, float(np.sum((r - A @ coef) ** 2))
+
+
+def _linear(ev, make: Callable[[float], Effect], probe: float) -> np.ndarray:
+    """Response of the model to an effect of size `probe`, per unit size."""
+    return (ev.predict(make(probe)) - ev.nominal) / probe
+
+
+def normalized_lsq(resid, x0, lo, hi, max_nfev: int, step: float = 0.01) -> np.ndarray:
+    """least_squares over x in [lo, hi], in coordinates scaled to [0, 1]: finite-difference
+    steps are a share of each range, whatever its units (an angle near 120 deg, a height of
+    1e-3 rad). The model's steady cycle carries the shooting's ~0.1 % noise: steps stay coarse."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    span = np.maximum(hi - lo, 1e-300)
+    u0 = np.clip((np.asarray(x0, float) - lo) / span, 0.0, 1.0)
+
+    def f(u):
+        return resid(lo + u * span)
+
+    r0 = f(u0)
+    r = _lsq_abs(f, u0, step, max_nfev)
+    return lo + (r if float(np.sum(f(r) ** 2)) <= float(np.sum(r0**2)) else u0) * span
+
+
+def _lsq_abs(f, u0, step, max_nfev):
+    """least_squares with an absolute finite-difference step (in the scaled coordinates)."""
+    def jac(u):
+        f0 = f(u)
+        J = np.empty((f0.size, u.size))
+        for i in range(u.size):
+            h = step if u[i] + step <= 1.0 else -step
+            up = u.copy()
+            up[i] += h
+            J[:, i] = (f(up) - f0) / h
+        return J
+    return least_squares(f, u0, jac=jac, bounds=(0.0, 1.0), max_nfev=max_nfev,
+                         xtol=1e-5, ftol=1e-7).x
+
+
+def refine(ev, target, name: str, names: list[str], x0: list[float], lo: list[float],
+           hi: list[float], fixed: dict[str, float], max_nfev: int = 30) -> dict[str, float]:
+    """Least squares on the full model from x0, within bounds; fixed parameters stay."""
+    def params(x):
+        return {**fixed, **dict(zip(names, (float(v) for v in x), strict=True))}
+
+    def resid(x):
+        return (ev.predict(Effect(name, params(x))) - target) / math.sqrt(target.size)
+
+    return params(normalized_lsq(resid, x0, lo, hi, max_nfev))
+
+
+def coordinate(ev, target, name: str, params: dict[str, float],
+               box: dict[str, tuple[float, float]], sweeps: int = 2) -> dict[str, float]:
+    """Bounded 1-D searches over one parameter at a time: robust where the cost is rough
+    (window edges that move by whole integration steps), where gradients mislead."""
+    p = dict(params)
+    best = sse(ev, target, name, p)
+    for _ in range(sweeps):
+        for k, (lo, hi) in box.items():
+            def cost(v, k=k):
+                return sse(ev, target, name, {**p, k: float(v)})
+            r = minimize_scalar(cost, bounds=(lo, hi), method="bounded",
+                                options={"xatol": 1e-3 * (hi - lo), "maxiter": 12})
+            if r.fun < best:
+                best, p[k] = float(r.fun), float(r.x)
+    return p
+
+
+def fit_scalar(ev, target, name: str, log: bool = True, n_grid: int = 8) -> dict[str, float]:
+    """A drifted parameter of the machine: a grid over its range, then a bounded search."""
+    (pname, (lo, hi)), = bounds(name).items()
+    lo_g = max(lo, 1e-5) if log else lo
+
+    def cost(v):
+        return sse(ev, target, name, {pname: float(v)})
+
+    grid = np.geomspace(lo_g, hi, n_grid) if log else np.linspace(lo, hi, n_grid)
+    costs = [cost(v) for v in grid]
+    i = int(np.argmin(costs))
+    a, b = grid[max(i - 1, 0)], grid[min(i + 1, n_grid - 1)]
+    if log:
+        r = minimize_scalar(lambda u: cost(math.exp(u)), bounds=(math.log(a), math.log(b)),
+                            method="bounded", options={"xatol": 1e-3, "maxiter": 14})
+        v = math.exp(r.x)
+    else:
+        r = minimize_scalar(cost, bounds=(a, b), method="bounded",
+                            options={"xatol": 1e-3 * (hi - lo), "maxiter": 14})
+        v = r.x
+    return {pname: float(v if cost(v) <= costs[i] else grid[i])}
+
+
+def _phase_pair(ev, target, make, probe: float, size_hi: float) -> tuple[float, float, float]:
+    """Effects of the form size*sin(x + phase): linear in (size cos phase, size sin phase)."""
+    r = target - ev.nominal
+    s0 = _linear(ev, lambda a: make(a, 0.0), probe)
+    s90 = _linear(ev, lambda a: make(a, math.pi / 2), probe)
+    (u, w), err = _lsq([s0, s90], r)
+    return float(min(math.hypot(u, w), size_hi)), float(math.atan2(w, u) % TWO_PI), err
+
+
+def fit_ripple(ev, target):
+    amp_hi = bounds("input_speed_ripple")["amplitude"][1]
+    o_lo, o_hi = (round(v) for v in bounds("input_speed_ripple")["order"])
+    found = []
+    for order in range(o_lo, o_hi + 1):
+        def make(a, ph, order=order):
+            return Effect("input_speed_ripple", {"amplitude": a, "order": order, "phase": ph})
+        a, ph, err = _phase_pair(ev, target, make, 3e-3, amp_hi)
+        found.append((err, {"amplitude": a, "order": order, "phase": ph}))
+    found.sort(key=lambda f: f[0])
+    out = []
+    for _, p in found[:3]:
+        q = refine(ev, target, "input_speed_ripple", ["amplitude", "phase"],
+                   [p["amplitude"], p["phase"]], [0.0, p["phase"] - math.pi],
+                   [amp_hi, p["phase"] + math.pi], {"order": p["order"]}, max_nfev=25)
+        q["phase"] %= TWO_PI
+        out.append(q)
+    return min(out, key=lambda q: sse(ev, target, "input_speed_ripple", q))
+
+
+def fit_unbalance(ev, target):
+    t_hi = bounds("rocker_unbalance")["torque"][1]
+
+    def make(t, ph):
+        return Effect("rocker_unbalance", {"torque": t, "phase": ph})
+    t, ph, _ = _phase_pair(ev, target, make, 0.5, t_hi)
+    q = refine(ev, target, "rocker_unbalance", ["torque", "phase"], [t, ph],
+               [0.0, ph - math.pi], [t_hi, ph + math.pi], {}, max_nfev=20)
+    q["phase"] %= TWO_PI
+    return q
+
+
+def fit_gravity(ev, target):
+    r = target - ev.nominal
+    (u, w), _ = _lsq([np.cos(ev.gamma5), np.sin(ev.gamma5)], r)
+    return {"phase": float(math.atan2(-w, u) % TWO_PI)}
+
+
+def _ddt2(x: np.ndarray, view) -> np.ndarray:
+    """Second time derivative of a periodic signal on a view's grid (1/s^2)."""
+    dt = 60.0 / view.ev.rpm / x.size
+    return (np.roll(x, -1) - 2 * x + np.roll(x, 1)) / dt**2
+
+
+def _best_of(ev, target, name, cands: list[dict[str, float]], size: str, probe: float,
+             keep: int = 3) -> list[dict[str, float]]:
+    """Size each candidate on its linear sensitivity, then rank the best few on the full model."""
+    lo, hi = bounds(name)[size]
+    r = target - ev.nominal
+    sized = []
+    for c in cands:
+        s = _linear(ev, lambda v, c=c: Effect(name, {**c, size: v}), probe)
+        (k,), err = _lsq([s], r)
+        sized.append((err, {**c, size: float(np.clip(k, lo, hi))}))
+    sized.sort(key=lambda x: x[0])
+    top = [p for _, p in sized[:keep]]
+    return sorted(top, key=lambda p: sse(ev, target, name, p))
+
+
+def fit_profile(ev, target):
+    """A bump or dent on the cam: every centre on the model at one width, sized on the
+    linear response; the best centres then over widths; then refined."""
+    h_lo, h_hi = bounds("cam_profile_error")["height"]
+    w_lo, w_hi = bounds("cam_profile_error")["width_deg"]
+    probe = 1e-3
+    cands = [{"center_deg": float(c), "width_deg": 16.0} for c in range(0, 360, 5)]
+    top = _best_of(ev, target, "cam_profile_error", cands, "height", probe, keep=12)
+    centres = _dedupe(top, ("center_deg",), 8.0, 3)
+    widths = [{"center_deg": c["center_deg"], "width_deg": w} for c in centres
+              for w in (6.0, 10.0, 24.0, 36.0)] + centres
+    best = _best_of(ev, target, "cam_profile_error", widths, "height", probe, keep=3)[0]
+    c, w = best["center_deg"], best["width_deg"]
+    q = coordinate(ev, target, "cam_profile_error", best, {
+        "height": (h_lo, h_hi), "center_deg": (c - 4, c + 4),
+        "width_deg": (max(w_lo, w * 0.6), min(w_hi, w * 1.6))}, sweeps=1)
+    c, w = q["center_deg"], q["width_deg"]
+    q = refine(ev, target, "cam_profile_error", ["height", "center_deg", "width_deg"],
+               [q["height"], c, w], [h_lo, c - 3, max(w_lo, w * 0.7)],
+               [h_hi, c + 3, min(w_hi, w * 1.4)], {}, max_nfev=15)
+    q["center_deg"] %= 360.0
+    return q
+
+
+def _dedupe(cands: list[dict], keys: tuple[str, ...], min_sep: float, k: int) -> list[dict]:
+    """The first k candidates at least min_sep apart in the given (angle) keys."""
+    out: list[dict] = []
+    for c in cands:
+        if all(any(abs((c[x] - o[x] + 180) % 360 - 180) >= min_sep for x in keys) or
+               any(c[x] != o[x] for x in c if x not in keys) for o in out):
+            out.append(c)
+        if len(out) == k:
+            break
+    return out
+
+
+def fit_meshing(ev, target):
+    """A tooth-meshing error: screened by the rocker's quasi-static response to
+    amplitude*sin(teeth * pulley angle) for every element and tooth count, then sized and
+    refined on the model."""
+    a_lo, a_hi = bounds("belt_meshing")["amplitude"]
+    t_lo, t_hi = (round(v) for v in bounds("belt_meshing")["teeth"])
+    r = target - ev.nominal
+    pulley = {1: None, 2: "alpha1", 4: "beta3"}  # element 1's driving pulley is the input
+    cands = []
+    for el, col in pulley.items():
+        for teeth in range(t_lo, t_hi + 1):
+            def feats(view, col=col, teeth=teeth, f=np.sin):
+                ang = (view.ev.column(view.base, "alpha2") if col is None
+                       else view.ev.column(view.base, col))
+                return _ddt2(f(teeth * ang), view)
+            fs = [ev.features(lambda v, g=g: feats(v, f=g)) for g in (np.sin, np.cos)]
+            _, err = _lsq(fs, r)
+            cands.append((err, {"element": float(el), "teeth": float(teeth)}))
+    cands.sort(key=lambda x: x[0])
+    screened = [p for _, p in cands[:9]]
+    best = _best_of(ev, target, "belt_meshing", screened, "amplitude", 4e-4)[0]
+    return refine(ev, target, "belt_meshing", ["amplitude"], [best["amplitude"]], [a_lo], [a_hi],
+                  {"teeth": best["teeth"], "element": best["element"]}, max_nfev=12)
+
+
+def fit_process_load(ev, target):
+    """A Coulomb load on the rocker inside a window: the responses of 10-degree sectors,
+    superposed, rank every window; the best few run on the full model and are refined."""
+    t_hi = bounds("process_load")["torque"][1]
+    r = target - ev.nominal
+    T0, width = 1.0, 10
+    sectors = [_linear(ev, lambda v, a=a: Effect("process_load", {
+        "torque": v, "from_deg": float(a), "to_deg": float(a + width)}), T0)
+        for a in range(0, 360, width)]
+    ns = len(sectors)
+    cands = []
+    for i in range(ns):
+        acc = np.zeros_like(r)
+        for k in range(1, ns // 2 + 1):
+            acc = acc + sectors[(i + k - 1) % ns]
+            (c,), err = _lsq([acc], r)
+            if c > 0:
+                cands.append((err, {"torque": float(min(c, t_hi)), "from_deg": float(i * width),
+                                    "to_deg": float(i * width + k * width)}))
+    cands.sort(key=lambda x: x[0])
+    top = [p for _, p in cands[:4]]
+    best = min(top, key=lambda p: sse(ev, target, "process_load", p))
+    a, b = best["from_deg"], best["to_deg"]
+    q = coordinate(ev, target, "process_load", best, {
+        "torque": (0.0, min(2.5 * best["torque"] + 0.3, t_hi)), "from_deg": (a - 9, a + 9),
+        "to_deg": (b - 9, b + 9)}, sweeps=3)
+    q["from_deg"] %= 360.0
+    q["to_deg"] %= 360.0
+    return q
+
+
+def fit_offset(ev, target):
+    """The tachometer's correction (deg): every quarter degree, then a bounded search."""
+    lo, hi = bounds("tacho_offset")["deg"]
+
+    def cost(v):
+        return sse(ev, target, "tacho_offset", {"deg": float(v)})
+
+    grid = np.arange(lo, hi + 1e-9, 0.25)
+    i = int(np.argmin([cost(v) for v in grid]))
+    r = minimize_scalar(cost, bounds=(grid[max(i - 1, 0)], grid[min(i + 1, grid.size - 1)]),
+                        method="bounded", options={"xatol": 1e-3})
+    return {"deg": float(r.x)}
+
+
+FITTERS: dict[str, Callable] = {
+    "tacho_offset": fit_offset,
+    "cam_backlash": lambda ev, t: fit_scalar(ev, t, "cam_backlash"),
+    "input_speed_ripple": fit_ripple,
+    "rocker_unbalance": fit_unbalance,
+    "sensor_gravity": fit_gravity,
+    "process_load": fit_process_load,
+    "cam_profile_error": fit_profile,
+    "belt_meshing": fit_meshing,
+    "flywheel_change": lambda ev, t: fit_scalar(ev, t, "flywheel_change"),
+    "belt_stiffness_loss": lambda ev, t: fit_scalar(ev, t, "belt_stiffness_loss"),
+    "friction_increase": lambda ev, t: fit_scalar(ev, t, "friction_increase", log=False),
+}

@@ -1,0 +1,345 @@
+"""Choosing the effects: forward selection on held-out cycles, a joint refit, uncertainties.
+
+Cycles of each experiment (one speed of one recording) are split in time order three ways:
+the fit cycles fit the candidates, the select cycles choose among them, the evaluated cycles
+report the error and are used for nothing else. An effect is added only if, on the select
+cycles, it removes at least half of the current model's mean-square error above the floor
+(the measured cycle-to-cycle spread plus the twin's own floor against a real machine); when no
+single effect does but one removes a fifth, pairs of effects are tried (a worn machine rarely
+has one fault). At most three; then every parameter is refined jointly. Where the machine does
+not repeat its cycle at the recorded speed, no effect is blamed for the spread.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..model import effects as fx
+from ..model.effects import Effect, Effects
+from .evaluation import Evaluator, Stack, View
+from .fitters import FITTERS, normalized_lsq
+from .offset import correlation_length
+
+MODEL_FLOOR = 0.015    # NRMSE of the nominal twin against an independent nominal machine
+NO_REPEAT_SPREAD = 0.03
+MAX_EFFECTS = 3
+ADD_SHARE = 0.5        # share of the error above the floor an added effect must remove
+PAIR_SHARE = 0.2       # a first effect that removes this much is tried in pairs
+LATER_SHARE = 0.35     # an effect added to others must also remove this share of what is left
+
+
+@dataclass
+class Experiment:
+    """One speed of one recording: cycles (k, n) in rad/s^2 split three ways, and its twin."""
+
+    source: str
+    rpm: float
+    fit: np.ndarray
+    select: np.ndarray
+    eval: np.ndarray
+    spread: float                 # cycle-to-cycle rms about the mean, relative to its rms
+    ev: Evaluator | None = None
+    notes: list[str] = field(default_factory=list)
+    lowpass: int | None = None    # harmonics kept where the DAQ rate is too low for the modes
+
+    @property
+    def fit_mean(self) -> np.ndarray:
+        return self.fit.mean(axis=0)
+
+    @property
+    def scale(self) -> float:
+        return float(np.sqrt(np.mean(self.fit_mean**2)))
+
+
+def split(cycles: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, str | None]:
+    """Time order, no leakage: half to fit, a fifth to select, the rest to evaluate."""
+    k = cycles.shape[0]
+    if k < 3:
+        return cycles[:1], cycles[:1], cycles[1:], ("only 2 cycles: the effects are chosen on "
+                                                    "the fitted cycle")
+    k_sel = max(1, round(0.2 * k))
+    k_fit = max(1, min(round(0.5 * k), k - k_sel - 1))
+    return cycles[:k_fit], cycles[k_fit:k_fit + k_sel], cycles[k_fit + k_sel:], None
+
+
+def spread(cycles: np.ndarray) -> float:
+    """Cycle-to-cycle rms spread about the mean, relative to the mean's rms."""
+    mean = cycles.mean(axis=0)
+    return float(np.sqrt(np.mean((cycles - mean) ** 2)) / np.sqrt(np.mean(mean**2)))
+
+
+def nrmse(meas: np.ndarray, pred: np.ndarray) -> float:
+    """rms(measured - model) / rms(measured) over all rows of meas (cycles)."""
+    meas = np.atleast_2d(meas)
+    return float(np.sqrt(np.mean((meas - pred) ** 2)) / np.sqrt(np.mean(meas**2)))
+
+
+def pooled(exps: list[Experiment], part: str, effects: Effects,
+           weighted: bool = False) -> tuple[float, float]:
+    """(nrmse, rms error rad/s^2) over one part of every experiment together; weighted: each
+    experiment divided by its scale (the selection's measure)."""
+    num = den = 0.0
+    count = 0
+    for e in exps:
+        cyc = getattr(e, part)
+        w = 1.0 / e.scale**2 if weighted else 1.0
+        pred = e.ev.predict(effects)
+        num += w * float(np.sum((cyc - pred) ** 2))
+        den += w * float(np.sum(cyc**2))
+        count += cyc.size
+    return math.sqrt(num / den), math.sqrt(num / max(count, 1))
+
+
+@dataclass
+class Candidate:
+    """One effect fitted on top of `base`: its parameters and its errors."""
+
+    name: str
+    parameters: dict[str, float]
+    base: Effects
+    fit_nrmse: float = math.inf
+    select_nrmse: float = math.inf
+    seconds: float = 0.0
+    evals: int = 0
+    error: str | None = None   # the fitter raised: reported, never chosen
+
+    @property
+    def effect(self) -> Effect:
+        return Effect(self.name, self.parameters)
+
+    @property
+    def model(self) -> Effects:
+        return (*self.base, self.effect)
+
+
+def fit_candidate(exps: list[Experiment], name: str, base: Effects) -> Candidate:
+    """Fit one effect on top of base on the fit cycles of every experiment."""
+    t0 = time.perf_counter()
+    views = [View(e.ev, base) for e in exps]
+    s0 = exps[0].scale
+    ev = views[0] if len(views) == 1 else Stack(views, [e.scale / s0 for e in exps])
+    target = np.concatenate([e.fit_mean / (e.scale / s0) for e in exps])
+    e0 = ev.evals
+    try:
+        params = FITTERS[name](ev, target)
+    except Exception as err:  # one candidate that cannot be fitted must not end the analysis
+        return Candidate(name, {}, base, seconds=time.perf_counter() - t0,
+                         error=f"{type(err).__name__}: {err}")
+    c = Candidate(name, params, base)
+    c.fit_nrmse = pooled(exps, "fit", c.model, weighted=True)[0]
+    c.select_nrmse = pooled(exps, "select", c.model, weighted=True)[0]
+    c.seconds, c.evals = time.perf_counter() - t0, ev.evals - e0
+    return c
+
+
+@dataclass
+class Selection:
+    effects: Effects
+    reason: str
+    rounds: list[list[Candidate]]
+    floor: float
+    ambiguous: list[str] = field(default_factory=list)
+    uncertainty: list[dict[str, float]] = field(default_factory=list)
+
+
+def _fit_all(exps, names, base, say, workers) -> list[Candidate]:
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        out = list(pool.map(lambda n: fit_candidate(exps, n, base), names))
+    for c in out:
+        say(f"  {'+'.join(e.name for e in c.base) + ' + ' if c.base else ''}{c.name:20s} "
+            f"select nrmse {c.select_nrmse:.4f}  ({c.seconds:.2f} s, {c.evals} model runs) "
+            f"{_fmt(c.parameters)}")
+    return sorted(out, key=lambda c: c.select_nrmse)
+
+
+def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
+           progress: Callable[[str], None] | None = None, workers: int = 2) -> Selection:
+    """Forward selection (module docstring) over the experiments' select cycles."""
+    say = progress or (lambda s: print(s, file=sys.stderr))
+    floor2 = float(np.mean([e.spread**2 for e in exps])) + MODEL_FLOOR**2
+    floor = math.sqrt(floor2)
+    if any(not e.ev.nominal_periodic and e.spread > NO_REPEAT_SPREAD for e in exps):
+        return Selection((), "no repeating cycle at this speed: the machine's cycles differ by "
+                         f"{100 * max(e.spread for e in exps):.1f} % and so do the twin's; no "
+                         "effect is blamed for that", [], floor)
+    chosen: Effects = ()
+    rounds: list[list[Candidate]] = []
+    cur = pooled(exps, "select", chosen, weighted=True)[0]
+    say(f"nominal twin: select nrmse {cur:.4f}, floor {floor:.4f}")
+    reason = ""
+    pool = list(candidates)
+    while sum(e.name not in fx.NUISANCE for e in chosen) < MAX_EFFECTS:
+        if cur**2 < 1.5 * floor2:
+            reason = (f"the remaining error ({cur:.4f}) is within the floor ({floor:.4f}): "
+                      "nothing left to explain")
+            break
+        names = [n for n in pool if n not in {e.name for e in chosen}]
+        if not names:
+            break
+        fits = _fit_all(exps, names, chosen, say, workers)
+        rounds.append(fits)
+        excess = cur**2 - floor2
+        best = fits[0]
+        gain = cur**2 - best.select_nrmse**2
+        if gain >= ADD_SHARE * excess and (not chosen or gain >= LATER_SHARE * cur**2):
+            chosen, cur = best.model, best.select_nrmse
+            reason = f"{best.name} removes {100 * gain / excess:.0f} % of the error above the floor"
+        elif gain >= PAIR_SHARE * excess and len(chosen) + 2 <= MAX_EFFECTS:
+            pair = _best_pair(exps, fits, say, workers)
+            gain2 = cur**2 - pair.select_nrmse**2 if pair else 0.0
+            if pair is None or gain2 < ADD_SHARE * excess:
+                reason = (f"no effect or pair removes half of the error above the floor (best "
+                          f"{best.name}: {100 * gain / excess:.0f} %)")
+                break
+            rounds.append([pair])
+            chosen, cur = pair.model, pair.select_nrmse
+            reason = (f"{' + '.join(e.name for e in chosen)} remove {100 * gain2 / excess:.0f} "
+                      "% of the error above the floor")
+        else:
+            reason = (f"the best candidate, {best.name}, removes only "
+                      f"{100 * max(gain, 0) / excess:.0f} % of the error above the floor on "
+                      "select cycles (needs 50 %)")
+            break
+        # later rounds: the promising ones of the first, and the nuisance
+        pool = [c.name for c in rounds[0][:4]] + [n for n in candidates if n in fx.NUISANCE]
+    if not chosen and not reason:
+        reason = "no candidate"
+    sel = Selection(chosen, reason, rounds, floor)
+    if len(chosen) > 1:
+        sel.effects = joint_refine(exps, chosen)
+    if rounds and chosen:
+        first = rounds[0]
+        real = [e for e in chosen if e.name not in fx.NUISANCE]
+        lead = next((c for c in first if real and c.name == real[0].name), first[0])
+        tie = [c.name for c in first if c.name != lead.name and c.name not in fx.NUISANCE and
+               c.select_nrmse**2 - lead.select_nrmse**2 < 0.1 * max(lead.select_nrmse**2
+                                                                   - floor2, 1e-12)]
+        sel.ambiguous = tie
+    sel.uncertainty = uncertainties(exps, sel.effects)
+    return sel
+
+
+def _best_pair(exps, fits: list[Candidate], say, workers) -> Candidate | None:
+    """The best second effect on top of the best first one (every other candidate: effects
+    that interact strongly need not help alone) and of the runner-up (the promising ones);
+    the two best pairs are refined jointly before they are compared."""
+    pairs: list[Candidate] = []
+    for k, first in enumerate(fits[:2]):
+        others = [c.name for c in (fits if k == 0 else fits[:5]) if c.name != first.name
+                  and c.name not in fx.NUISANCE]
+        pairs += _fit_all(exps, others, first.model, say, workers)[:2]
+    pairs.sort(key=lambda c: c.select_nrmse)
+    best = None
+    for c in pairs[:2]:
+        model = joint_refine(exps, c.model)
+        err = pooled(exps, "select", model, weighted=True)[0]
+        say(f"  {' + '.join(e.name for e in model)} refined jointly: select nrmse {err:.4f}")
+        if best is None or err < best.select_nrmse:
+            last = model[-1]
+            best = Candidate(last.name, last.parameters, model[:-1], select_nrmse=err,
+                             fit_nrmse=pooled(exps, "fit", model, weighted=True)[0])
+    return best
+
+
+def _free(e: Effect) -> list[str]:
+    """The continuous parameters of an effect (integers stay as found)."""
+    return [p.name for p in fx.SPECS[e.name].params if not p.integer]
+
+
+def _target(exps):
+    return np.concatenate([e.fit_mean / e.scale for e in exps])
+
+
+def _model(exps, effects: Effects) -> np.ndarray:
+    return np.concatenate([e.ev.predict(effects) / e.scale for e in exps])
+
+
+def _pack(effects: Effects) -> tuple[list[float], list[float], list[float]]:
+    x, lo, hi = [], [], []
+    for e in effects:
+        b = fx.bounds(e.name)
+        for k in _free(e):
+            v = e.parameters[k]
+            a, c = b[k]
+            if fx.SPECS[e.name].params[[p.name for p in fx.SPECS[e.name].params].index(k)].angle:
+                a, c = v - (c - a) / 12, v + (c - a) / 12
+            x.append(float(np.clip(v, a, c)))
+            lo.append(a)
+            hi.append(c)
+    return x, lo, hi
+
+
+def _unpack(effects: Effects, x) -> Effects:
+    out, i = [], 0
+    for e in effects:
+        p = dict(e.parameters)
+        for k in _free(e):
+            p[k] = float(x[i])
+            i += 1
+        out.append(Effect(e.name, p))
+    return tuple(out)
+
+
+def joint_refine(exps: list[Experiment], effects: Effects) -> Effects:
+    """Every continuous parameter of every effect at once, on the fit cycles."""
+    x0, lo, hi = _pack(effects)
+    target = _target(exps)
+
+    def resid(x):
+        return (_model(exps, _unpack(effects, x)) - target) / math.sqrt(target.size)
+
+    x = normalized_lsq(resid, x0, lo, hi, max_nfev=8 * len(x0))
+    refined = _unpack(effects, x)
+    before = pooled(exps, "select", effects, weighted=True)[0]
+    after = pooled(exps, "select", refined, weighted=True)[0]
+    return refined if after <= before * 1.01 else effects
+
+
+def uncertainties(exps: list[Experiment], effects: Effects) -> list[dict[str, float]]:
+    """One standard uncertainty per parameter: the Gauss-Newton covariance s^2 (J^T J)^-1 at
+    the optimum, s^2 the fit residual's mean square, inflated by the residual's correlation
+    length (neighbouring grid points are not independent)."""
+    out: list[dict[str, float]] = []
+    if not effects:
+        return out
+    x0, lo, hi = _pack(effects)
+    target = _target(exps)
+    base = _model(exps, effects)
+    res = target - base
+    cols = []
+    for i, v in enumerate(x0):
+        h = max(abs(v) * 0.02, (hi[i] - lo[i]) * 2e-3)
+        xp, xm = list(x0), list(x0)
+        xp[i], xm[i] = v + h, v - h
+        cols.append((_model(exps, _unpack(effects, xp)) - _model(exps, _unpack(effects, xm)))
+                    / (2 * h))
+    J = np.column_stack(cols)
+    s2 = float(np.mean(res**2))
+    L = correlation_length(res)
+    try:
+        cov = s2 * L * np.linalg.pinv(J.T @ J)
+        u = np.sqrt(np.clip(np.diag(cov), 0, None))
+    except np.linalg.LinAlgError:
+        u = np.full(len(x0), math.nan)
+    i = 0
+    for e in effects:
+        d: dict[str, float] = {}
+        for p in fx.SPECS[e.name].params:
+            if p.integer:
+                d[p.name] = 0.0
+            else:
+                d[p.name] = float(u[i])
+                i += 1
+        out.append(d)
+    return out
+
+
+def _fmt(p: dict[str, float]) -> str:
+    return " ".join(f"{k}={v:.4g}" for k, v in p.items())

@@ -1,0 +1,106 @@
+"""Branches: the steady responses a machine has at one speed, found from several starts.
+
+The low modes are almost undamped and the belt backlash is nonsmooth, so at some speeds the
+machine has more than one steady response (MODEL.md): which one a run lands on depends on where
+it starts. A real machine sits on one of them; `find_branches` collects the distinct ones
+reached from the rigid kinematic state (shooting after a short warm-up, and a long transient
+as a machine run up from rest), from perturbed and high-amplitude states, and from the steady
+states of neighbouring speeds (continuation). Angles rad, speeds rpm, accelerations rad/s^2.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .integrate import C, SteadyState, cycle_change, make_sim, shift_per_cycle, steady_state
+from .machine import Machine
+
+TRANSIENT_S = 60.0      # machine time of the run-up from rest, s (zeta*omega of the 6 Hz mode
+#                         is ~0.09 1/s; friction and backlash damp much faster in practice)
+SAME_BRANCH = 0.02      # two responses whose mean cycles differ by less than this are one
+
+
+@dataclass
+class Branch:
+    """One steady response at a speed: its start state, whether it repeats, and its cycles."""
+
+    steady: SteadyState
+    origin: str
+
+    @property
+    def x0(self) -> np.ndarray:
+        return self.steady.x0
+
+    @property
+    def periodic(self) -> bool:
+        return self.steady.periodic
+
+    @property
+    def change(self) -> float:
+        return self.steady.change
+
+    @property
+    def mean_accel(self) -> np.ndarray:
+        """Mean rocker acceleration over the recorded cycles, every step from t = 0."""
+        return np.mean([c[:, C["ddgamma5"]] for c in self.steady.cycles], axis=0)
+
+    @property
+    def peaks(self) -> list[float]:
+        """Peak |rocker acceleration| of each recorded cycle (rad/s^2)."""
+        return [float(np.abs(c[:, C["ddgamma5"]]).max()) for c in self.steady.cycles]
+
+
+def transient(m: Machine, rpm: float, x: np.ndarray | None = None, seconds: float = TRANSIENT_S,
+              p: np.ndarray | None = None, tab: np.ndarray | None = None) -> np.ndarray:
+    """The cycle-start state after `seconds` of plain running from x (default: from rest)."""
+    sim = make_sim(m, rpm, p, tab)
+    n = round(sim.period / sim.dt)
+    if x is not None:
+        sim.set_state(np.asarray(x, dtype=float), 0.0)
+    shift = shift_per_cycle()
+    cycles = max(int(np.ceil(seconds / sim.period)), 20)
+    x = sim.state()
+    for _ in range(cycles):
+        sim.set_state(x, 0.0)
+        sim.run(n, 0)
+        x = sim.state() - shift
+    return x
+
+
+def _starts(m: Machine, rpm: float, p, tab, seed: int, neighbours: tuple[float, ...]):
+    """(origin, start state or None for shooting from rest) in the order they are tried."""
+    yield "shooting from the rigid state", None
+    rest = transient(m, rpm, p=p, tab=tab)
+    yield "run-up from rest", rest
+    rng = np.random.default_rng(seed)
+    for k, amp in enumerate((0.05, 0.3)):
+        x = rest.copy()
+        x[5:] *= 1.0 + amp * rng.standard_normal(5)
+        yield f"perturbed {amp:.0%} ({k + 1})", transient(m, rpm, x, 20.0, p, tab)
+    x = rest.copy()
+    x[6] *= 1.25  # the camshaft swinging hard: the wild side of a multistable speed
+    yield "high amplitude", transient(m, rpm, x, 20.0, p, tab)
+    for r in neighbours:
+        if r > 0:
+            x = steady_state(m, r, x0=transient(m, r, seconds=30.0)).x0
+            yield f"continued from {r:g} rpm", transient(m, rpm, x, 10.0, p, tab)
+
+
+def find_branches(m: Machine, rpm: float, p: np.ndarray | None = None,
+                  tab: np.ndarray | None = None, seed: int = 0,
+                  neighbours: tuple[float, ...] | None = None,
+                  check_cycles: int = 6) -> list[Branch]:
+    """The distinct steady responses of machine m at rpm, periodic ones first, then by change."""
+    if neighbours is None:
+        neighbours = (rpm - 15.0, rpm + 15.0)
+    found: list[Branch] = []
+    for origin, x in _starts(m, rpm, p, tab, seed, neighbours):
+        ss = steady_state(m, rpm, p=p, tab=tab, x0=x, check_cycles=check_cycles)
+        b = Branch(ss, origin)
+        a = b.mean_accel
+        if all(cycle_change(a, o.mean_accel) > SAME_BRANCH for o in found):
+            found.append(b)
+    found.sort(key=lambda b: (not b.periodic, b.change))
+    return found
