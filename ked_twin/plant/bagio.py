@@ -1,13 +1,26 @@
-"""Writing a Recording as a rosbag2 directory in INTERFACE.md's format (rosbags, Jazzy types)."""
+"""Writing a recording as a rosbag2 directory in INTERFACE.md's format (rosbags, Jazzy types).
+
+A recording is anything with `t` (s), `a_t` (m/s^2) and `tacho` (s) arrays: a PlantRecording,
+or any other recording object of the same shape.
+"""
 
 from __future__ import annotations
 
 import struct
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
-from ..analysis.recording import ACCEL_TOPIC, ACCEL_TYPE, TACHO_TOPIC, TACHO_TYPE, Recording
+from .plant import ACCEL_TOPIC, ACCEL_TYPE, TACHO_TOPIC, TACHO_TYPE
+
+
+class Samples(Protocol):
+    """What write_bag needs of a recording: sample instants, samples, pulse instants."""
+
+    t: np.ndarray
+    a_t: np.ndarray
+    tacho: np.ndarray
 
 
 def _split(t: float) -> tuple[int, int]:
@@ -55,6 +68,7 @@ def imu_template(typestore, frame_id: str = "rocker_accel"):
 
 
 def tacho_cdr(typestore, t: float, stamp: float) -> bytes:
+    """CDR bytes of a TimeReference: time_ref t, header stamp `stamp` (s), source tacho."""
     from rosbags.typesys.stores.ros2_jazzy import (
         builtin_interfaces__msg__Time as Time,
     )
@@ -72,7 +86,7 @@ def tacho_cdr(typestore, t: float, stamp: float) -> bytes:
         time_ref=Time(sec=rs, nanosec=rns), source="tacho"), TACHO_TYPE))
 
 
-def write_bag(rec: Recording, path: str | Path, storage: str = "mcap",
+def write_bag(rec: Samples, path: str | Path, storage: str = "mcap",
               keep_order: bool = False) -> Path:
     """Write rec as a new rosbag2 directory at path (mcap or sqlite3 storage).
 
