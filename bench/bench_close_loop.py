@@ -25,7 +25,7 @@ CASES = [
 def main() -> None:
     m = nominal()
     for rpm, eff in CASES:
-        rec = simulate(m, PlantConfig(rpm=rpm, cycles=10, seed=7, noise_rel=0.005), eff)
+        rec = simulate(PlantConfig(rpm=rpm, cycles=10, seed=7, noise_rel=0.005), eff)
         cycles, rpms, _ = measured_cycles(rec, m.R_a)
         data = split_cycles(cycles, rpms)
         t0 = time.perf_counter()

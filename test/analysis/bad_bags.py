@@ -8,7 +8,6 @@ from pathlib import Path
 import numpy as np
 
 from ked_twin.analysis.recording import Recording
-from ked_twin.model.machine import nominal
 from ked_twin.plant.bagio import write_bag
 from ked_twin.plant.plant import PlantConfig, simulate
 
@@ -17,8 +16,7 @@ _CACHE: dict[int, Recording] = {}
 
 def good(seed: int = 1) -> Recording:
     if seed not in _CACHE:
-        _CACHE[seed] = simulate(nominal(), PlantConfig(rpm=300.0, cycles=6, fs=2500.0,
-                                                       seed=seed))
+        _CACHE[seed] = simulate(PlantConfig(rpm=300.0, cycles=6, fs=2500.0, seed=seed))
     r = _CACHE[seed]
     return Recording(r.t.copy(), r.a_t.copy(), r.tacho.copy(), r.source)
 
@@ -80,7 +78,7 @@ def make(case: str, where: Path, seed: int = 1) -> Path:
         keep = np.concatenate([np.ones(half, bool), np.arange(rec.t.size - half) % 2 == 0])
         rec.t, rec.a_t = rec.t[keep], rec.a_t[keep]
     elif case == "speed_change":
-        later = simulate(nominal(), PlantConfig(rpm=330.0, cycles=5, fs=2500.0, seed=seed + 1))
+        later = simulate(PlantConfig(rpm=330.0, cycles=5, fs=2500.0, seed=seed + 1))
         shift = rec.t[-1] + 1.0 / 2500.0 - later.t[0]
         rec = Recording(np.concatenate([rec.t, later.t + shift]),
                         np.concatenate([rec.a_t, later.a_t]),

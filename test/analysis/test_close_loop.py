@@ -9,9 +9,10 @@ import pytest
 
 from ked_twin.close_loop import main
 from ked_twin.model.effects import NAMES, Effect
-from ked_twin.model.machine import load_machine, nominal
+from ked_twin.model.machine import load_machine
 from ked_twin.plant.bagio import write_bag
 from ked_twin.plant.plant import PlantConfig, simulate
+from ked_twin.plant.spec import load as load_plant
 
 from .effect_cases import draw_case, first_param_error
 
@@ -30,8 +31,8 @@ def run(tmp_path, rec, name="rec"):
 def test_effect_is_found_and_fitted(tmp_path, name):
     rng = np.random.default_rng(SEED * 100 + NAMES.index(name))
     effect, rpm = draw_case(name, rng)
-    rec = simulate(nominal(), PlantConfig(rpm=rpm, cycles=10, noise_rel=0.003,
-                                          seed=int(rng.integers(1_000_000))), effect)
+    rec = simulate(PlantConfig(rpm=rpm, cycles=10, noise_rel=0.003,
+                               seed=int(rng.integers(1_000_000))), effect)
     r = run(tmp_path, rec)
     assert r["effect"] is not None and r["effect"]["name"] == name, (effect, r["candidates"][:3])
     assert r["error_after"]["nrmse"] <= 0.5 * r["error_before"]["nrmse"]
@@ -41,7 +42,7 @@ def test_effect_is_found_and_fitted(tmp_path, name):
 
 
 def test_nominal_recording_names_nothing(tmp_path):
-    rec = simulate(nominal(), PlantConfig(rpm=187.3, cycles=10, seed=5))
+    rec = simulate(PlantConfig(rpm=187.3, cycles=10, seed=5))
     r = run(tmp_path, rec)
     assert r["schema"] == "ked_twin.close_loop/1"
     assert r["effect"] is None
@@ -53,8 +54,8 @@ def test_nominal_recording_names_nothing(tmp_path):
 def test_effect_outside_the_list_is_described_not_forced(tmp_path):
     """A physical change EFFECTS.md lacks: a stiffer rocker shaft (k5 + 40 %, a reinforced
     rocker), which no candidate parametrises. Whatever is named must not make things worse."""
-    m = nominal().with_(k5=nominal().k5 * 1.4)
-    rec = simulate(m, PlantConfig(rpm=203.0, cycles=10, seed=8, noise_rel=0.003))
+    rec = simulate(PlantConfig(rpm=203.0, cycles=10, seed=8, noise_rel=0.003),
+                   machine=load_plant(k5=load_plant().k5 * 1.4))
     r = run(tmp_path, rec)
     assert r["error_after"]["nrmse"] <= r["error_before"]["nrmse"] + 1e-12
     assert r["residual"]["relative_rms"] > 0.0 and r["residual"]["top_orders"]
@@ -63,7 +64,7 @@ def test_effect_outside_the_list_is_described_not_forced(tmp_path):
 
 def test_augmented_machine_loads(tmp_path):
     eff = Effect("belt_stiffness_loss", {"k4": 2500.0})
-    rec = simulate(nominal(), PlantConfig(rpm=250.0, cycles=8, seed=9, noise_rel=0.003), eff)
+    rec = simulate(PlantConfig(rpm=250.0, cycles=8, seed=9, noise_rel=0.003), eff)
     r = run(tmp_path, rec, "k4")
     m = load_machine(tmp_path / "k4.machine.yaml")
     assert r["effect"]["name"] == "belt_stiffness_loss"
@@ -74,8 +75,7 @@ def test_augmented_machine_loads(tmp_path):
 def test_bad_input_exit_2(tmp_path, case):
     bag = tmp_path / "bag"
     if case != "missing":
-        rec = simulate(nominal(), PlantConfig(rpm=300.0, cycles=1 if case == "too_short" else 4,
-                                              seed=1))
+        rec = simulate(PlantConfig(rpm=300.0, cycles=1 if case == "too_short" else 4, seed=1))
         if case == "no_tacho":
             rec.tacho = rec.tacho[:0]
         write_bag(rec, bag)

@@ -80,12 +80,11 @@ def test_player_message_class_refuses_or_resolves(msgtype):
 
 @pytest.fixture(scope="module")
 def sound_bag(tmp_path_factory):
-    from ked_twin.model.machine import nominal
     from ked_twin.plant.bagio import write_bag
     from ked_twin.plant.plant import PlantConfig, simulate
 
     path = tmp_path_factory.mktemp("fuzz") / "sound"
-    rec = simulate(nominal(), PlantConfig(rpm=300.0, cycles=1, fs=2500.0, seed=4))
+    rec = simulate(PlantConfig(rpm=300.0, cycles=1, fs=2500.0, seed=4))
     return write_bag(rec, path)
 
 

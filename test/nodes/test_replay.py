@@ -10,7 +10,6 @@ import pytest
 
 from ked_twin.analysis.compare import TwinCache, compare_cycle, complete_cycles
 from ked_twin.analysis.recording import read_recording
-from ked_twin.model.machine import nominal
 from ked_twin.nodes.comparator_node import ComparatorNode
 from ked_twin.plant.bagio import write_bag
 from ked_twin.plant.plant import PlantConfig, simulate
@@ -23,7 +22,7 @@ PLAYER = [sys.executable, "-m", "ked_twin.nodes.bag_player"]
 
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory):
-    rec = simulate(nominal(), PlantConfig(rpm=243.7, cycles=6, fs=5000.0, seed=11))
+    rec = simulate(PlantConfig(rpm=243.7, cycles=6, fs=5000.0, seed=11))
     path = tmp_path_factory.mktemp("bags") / "nominal_243"
     write_bag(rec, path, storage="mcap")
     return path
@@ -98,7 +97,7 @@ def test_close_loop_service_on_live_cycles(tmp_path):
 
     from .rosutil import call
 
-    rec = simulate(nominal(), PlantConfig(rpm=302.7, cycles=10, fs=2500.0, seed=2),
+    rec = simulate(PlantConfig(rpm=302.7, cycles=10, fs=2500.0, seed=2),
                    Effect("process_load", {"torque": 1.8, "from_deg": 215.0, "to_deg": 262.0}))
     bag = tmp_path / "load"
     write_bag(rec, bag)
@@ -154,7 +153,7 @@ def test_comparator_restarted_mid_stream_resyncs(tmp_path):
     """Kill the comparator after a few cycles, start a new one: it picks up at a pulse and its
     cycles are the offline comparison's. The player loops, so no timing depends on the bag's
     length (a loop restart is itself a jump back the comparator resyncs on)."""
-    rec = simulate(nominal(), PlantConfig(rpm=283.0, cycles=12, fs=2500.0, seed=12))
+    rec = simulate(PlantConfig(rpm=283.0, cycles=12, fs=2500.0, seed=12))
     bag = tmp_path / "long"
     write_bag(rec, bag)
     with ros_context():
