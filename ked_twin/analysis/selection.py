@@ -212,8 +212,8 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
     if not chosen and not reason:
         reason = "no candidate"
     sel = Selection(chosen, reason, rounds, floor)
-    if len(chosen) > 1:
-        sel.effects = joint_refine(exps, chosen)
+    if sum(e.name not in fx.NUISANCE for e in chosen) > 1:
+        sel.effects = joint_refine(exps, backfit(exps, chosen, sweeps=2))
     if rounds and chosen:
         first = rounds[0]
         real = [e for e in chosen if e.name not in fx.NUISANCE]
@@ -234,18 +234,55 @@ def _best_pair(exps, fits: list[Candidate], say, workers) -> Candidate | None:
     for k, first in enumerate(fits[:2]):
         others = [c.name for c in (fits if k == 0 else fits[:5]) if c.name != first.name
                   and c.name not in fx.NUISANCE]
-        pairs += _fit_all(exps, others, first.model, say, workers)[:2]
+        pairs += _fit_all(exps, others, first.model, say, workers)[:4 if k == 0 else 1]
     pairs.sort(key=lambda c: c.select_nrmse)
-    best = None
-    for c in pairs[:2]:
-        model = joint_refine(exps, c.model)
-        err = pooled(exps, "select", model, weighted=True)[0]
-        say(f"  {' + '.join(e.name for e in model)} refined jointly: select nrmse {err:.4f}")
-        if best is None or err < best.select_nrmse:
-            last = model[-1]
-            best = Candidate(last.name, last.parameters, model[:-1], select_nrmse=err,
-                             fit_nrmse=pooled(exps, "fit", model, weighted=True)[0])
-    return best
+    # one sweep of backfitting ranks the pairs, more sweeps settle the best of them
+    models = sorted((backfit(exps, c.model, sweeps=1) for c in pairs[:4]),
+                    key=lambda mdl: pooled(exps, "fit", mdl, weighted=True)[0])
+    if not models:
+        return None
+    model = backfit(exps, _profile_scan(exps, models[0]), sweeps=4)
+    err = pooled(exps, "select", model, weighted=True)[0]
+    say(f"  {' + '.join(e.name for e in model)} backfitted: select nrmse {err:.4f}")
+    last = model[-1]
+    return Candidate(last.name, last.parameters, model[:-1], select_nrmse=err,
+                     fit_nrmse=pooled(exps, "fit", model, weighted=True)[0])
+
+
+def _profile_scan(exps: list[Experiment], model: Effects) -> Effects:
+    """The first effect's size scaled down and up, the second refitted on each: the first
+    effect fitted alone takes more than its share, and backfitting alone can stall there."""
+    if len(model) != 2 or model[0].name in fx.NUISANCE:
+        return model
+    first, second = model
+    size = _free(first)[0]
+    best = (pooled(exps, "fit", model, weighted=True)[0], model)
+    for f in (0.6, 0.75, 0.9, 1.1):
+        scaled = Effect(first.name, {**first.parameters, size: first.parameters[size] * f})
+        c = fit_candidate(exps, second.name, (scaled,))
+        if c.error is None and c.fit_nrmse < best[0]:
+            best = (c.fit_nrmse, c.model)
+    return best[1]
+
+
+def backfit(exps: list[Experiment], effects: Effects, sweeps: int = 4) -> Effects:
+    """Refit each effect on top of the others, in turn, while the fit error falls: effects
+    that interact (a backlash and what it rattles against) are found together, not one at a
+    time (a first effect fitted alone absorbs part of the second)."""
+    model = tuple(effects)
+    cur = pooled(exps, "fit", model, weighted=True)[0]
+    best = (cur, model)
+    for _ in range(sweeps):
+        prev = cur
+        for i in range(len(model)):
+            c = fit_candidate(exps, model[i].name, model[:i] + model[i + 1:])
+            if c.error is None:  # plain backfitting: each refit is taken, the best kept
+                model, cur = (*model[:i], c.effect, *model[i + 1:]), c.fit_nrmse
+                if cur < best[0]:
+                    best = (cur, model)
+        if abs(cur - prev) < 2e-3 * prev:  # converged
+            break
+    return best[1]
 
 
 def _free(e: Effect) -> list[str]:
