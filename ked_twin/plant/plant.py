@@ -362,6 +362,7 @@ class SteadyCycle:
     ddgamma5: np.ndarray   # rad/s^2, rocker angular acceleration
     a_t: np.ndarray        # m/s^2, what the accelerometer senses (gravity if an effect says)
     gamma5: np.ndarray     # rad
+    alpha2: np.ndarray     # rad, camshaft angle (mod 2*pi)
     dalpha2: np.ndarray    # rad/s, camshaft speed
     period: float          # s
     converged: bool
@@ -378,17 +379,18 @@ def steady_cycle(rpm: float, effects: Any = (), machine: PlantMachine | None = N
     meshing_rate (as in PlantConfig).
     """
     sh, st = steady_state(rpm, effects, machine, **options)
-    y = st.y.copy()
+    _, cr = sh.cycle(st.y.copy(), np.empty(0))  # this very cycle's pulse
+    phase = float(cr[0]) if cr.size else st.tacho_phase
     rel = np.arange(n) * (sh.T / n) if t is None else np.mod(np.asarray(t, float), sh.T)
     order = np.argsort(rel, kind="stable")
-    ts = st.tacho_phase + rel[order]
+    ts = phase + rel[order]
     out = np.empty((ts.size, 15))
-    out[order] = _record(sh, y, ts)[0]
-    ts = st.tacho_phase + rel
-    return SteadyCycle(t=ts - st.tacho_phase, ddgamma5=out[:, 14],
+    out[order] = _record(sh, st.y.copy(), ts)[0]
+    return SteadyCycle(t=rel, ddgamma5=out[:, 14],
                        a_t=sensor(sh.ap, out[:, 4], out[:, 14]), gamma5=out[:, 4],
-                       dalpha2=out[:, 6], period=sh.T, converged=st.converged,
-                       cycle_to_cycle=st.cycle_to_cycle, warmup_cycles=st.cycles)
+                       alpha2=np.mod(out[:, 1], TWO_PI), dalpha2=out[:, 6], period=sh.T,
+                       converged=st.converged, cycle_to_cycle=st.cycle_to_cycle,
+                       warmup_cycles=st.cycles)
 
 
 def _record(sh: _Shaft, y: np.ndarray, ts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

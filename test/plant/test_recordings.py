@@ -49,12 +49,17 @@ pytestmark = pytest.mark.skipif(
 @functools.cache
 def read(name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(sample stamps s, linear_acceleration.x m/s^2, pulse time_ref s) of one recording."""
+    return read_bag(RECORDINGS / name)
+
+
+def read_bag(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(sample stamps s, linear_acceleration.x m/s^2, pulse time_ref s) of a rosbag2 dir."""
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
     ts = get_typestore(Stores.ROS2_JAZZY)
     t, a, tacho = [], [], []
-    with AnyReader([RECORDINGS / name], default_typestore=ts) as r:
+    with AnyReader([Path(path)], default_typestore=ts) as r:
         conns = [c for c in r.connections if c.topic in (ACCEL, TACHO)]
         for c, _, raw in r.messages(connections=conns):
             msg = r.deserialize(raw, c.msgtype)
