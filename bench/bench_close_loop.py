@@ -1,49 +1,44 @@
-"""Benchmark: close_loop on 10-cycle recordings, time per candidate and in all (one run).
+"""Benchmark: close_loop's analysis of 10-cycle plant recordings, seconds each (one run).
 
     .venv/bin/python bench/bench_close_loop.py
 
-Also says how much of it is the integrator: model runs times the time of one warm-started run.
+Single effects at 160, 250 and 124.7 rpm and two effects at 200 rpm; for each, the seconds of
+the whole analysis on 1 and on 2 worker threads (candidates fitted side by side), the model
+runs, and what the analysis found.
 """
 
 from __future__ import annotations
 
 import time
 
-from ked_twin.analysis.identify import Evaluator, identify, split_cycles
-from ked_twin.close_loop import measured_cycles
-from ked_twin.model.effects import Effect
+from ked_twin.analysis.pipeline import analyse
+from ked_twin.analysis.recording import make_recording
 from ked_twin.model.machine import nominal
 from ked_twin.plant.plant import PlantConfig, simulate
 
-CASES = [
-    (160.3, None),
-    (251.3, Effect("rocker_unbalance", {"torque": 0.9, "phase": 2.1})),
-    (124.7, Effect("process_load", {"torque": 1.5, "from_deg": 215.0, "to_deg": 262.0})),
-]
+UNB = {"name": "rocker_unbalance", "parameters": {"torque": 0.9, "phase": 2.1}}
+LOAD = {"name": "process_load", "parameters": {"torque": 1.5, "from_deg": 215.0,
+                                               "to_deg": 262.0}}
+G3 = {"name": "cam_backlash", "parameters": {"g3": 0.0015}}
+UNB2 = {"name": "rocker_unbalance", "parameters": {"torque": 0.5, "phase": 1.0}}
+CASES = [(160.3, []), (251.3, [UNB]), (124.7, [LOAD]), (200.0, [G3, UNB2])]
 
 
 def main() -> None:
     m = nominal()
-    for rpm, eff in CASES:
-        rec = simulate(PlantConfig(rpm=rpm, cycles=10, seed=7, noise_rel=0.005), eff)
-        cycles, rpms, _ = measured_cycles(rec, m.R_a)
-        data = split_cycles(cycles, rpms)
-        t0 = time.perf_counter()
-        ident = identify(m, data, progress=lambda _s: None)
-        wall = time.perf_counter() - t0
-        ev = Evaluator(m, data.rpm_fit)
-        t1 = time.perf_counter()
-        for k in range(10):
-            ev.predict(Effect("belt_stiffness_loss", {"k4": 4000.0 + k}))
-        per_run = (time.perf_counter() - t1) / 10
-        runs = sum(f.evals for f in ident.fits)
-        name = ident.chosen.name if ident.chosen else "none"
-        print(f"{rpm:6.1f} rpm, recorded {eff.name if eff else 'nominal'}: found {name}; "
-              f"{wall:.1f} s for all {len(ident.fits)} candidates, {runs} model runs x "
-              f"{1e3 * per_run:.1f} ms = {runs * per_run:.1f} s in the twin "
-              f"({100 * runs * per_run / wall:.0f} %)")
-        print("    " + ", ".join(f"{f.name} {f.seconds:.2f} s" for f in
-                                 sorted(ident.fits, key=lambda f: -f.seconds)))
+    for rpm, effs in CASES:
+        p = simulate(PlantConfig(rpm=rpm, cycles=10, seed=7, noise_rel=0.005), effs)
+        rec = make_recording(p.t, p.a_t, p.tacho, "bench")
+        walls = {}
+        for workers in (1, 2):
+            t0 = time.perf_counter()
+            a = analyse([(rec, "bench")], m, progress=lambda _s: None, workers=workers)
+            walls[workers] = time.perf_counter() - t0
+        runs = sum(e.ev.evals for e in a.experiments)
+        found = " + ".join(e.name for e in a.selection.effects) or "none"
+        recorded = " + ".join(e["name"] for e in effs) or "nominal"
+        print(f"{rpm:6.1f} rpm, recorded {recorded}: found {found}; {walls[1]:.1f} s on 1 "
+              f"worker, {walls[2]:.1f} s on 2 ({walls[1] / walls[2]:.2f}x); {runs} model runs")
 
 
 if __name__ == "__main__":

@@ -116,6 +116,9 @@ def attach_twins(exps: list[Experiment], m: Machine, say: Callable[[str], None])
         best = None
         for b in branches:
             ev = Evaluator(m, e.rpm, n, branch=b, branches=branches, lowpass=e.lowpass)
+            why = screen.not_cam_motion(target, ev.nominal, e.rpm)
+            if why:  # before anything is said or fitted: fitting effects to it is fiction
+                raise InputError(f"{e.source}: {why}; nothing to analyse")
             phi, u, cost = tacho_offset.estimate(ev.nominal_at, target)
             if best is None or cost < best[0]:
                 best = (cost, ev, phi, u)
@@ -172,9 +175,6 @@ def analyse(recordings: list[tuple[Recording, str]], m: Machine,
             phi = 0.0  # a small one is left to the selection, with the effects (nuisance)
         for e in ex:
             e.ev.set_offset(phi)
-            why = screen.not_cam_motion(e.fit_mean, e.ev.nominal, e.rpm)
-            if why:
-                raise InputError(f"{source}: {why}; nothing to analyse")
         offsets.append((phi, u))
         exps += ex
     for e in exps:

@@ -56,12 +56,14 @@ def repeating_speed(rng: np.random.Generator, lo: float = 120.0, hi: float = 420
 
 
 def observable(effect: Effect, rpm: float, min_nrmse: float = 0.03) -> bool:
-    """Whether the twin predicts the effect to change the rocker acceleration by min_nrmse: an
-    effect a recording does not show cannot be identified (close_loop then says none)."""
-    from ked_twin.analysis.identify import Evaluator, nrmse
+    """Whether the plant (not the twin under test) shows the effect: its noise-free cycle with
+    the effect differs from its nominal one by min_nrmse. An effect a recording does not show
+    cannot be identified (close_loop then says none)."""
+    from ked_twin.plant.plant import steady_cycle
 
-    ev = Evaluator(nominal(), rpm, n=360)
-    return nrmse(ev.nominal, ev.predict(effect)) >= min_nrmse
+    a = steady_cycle(rpm, (), n=720).a_t
+    b = steady_cycle(rpm, (effect,), n=720).a_t
+    return float(np.sqrt(np.mean((a - b) ** 2)) / np.sqrt(np.mean(a**2))) >= min_nrmse
 
 
 def off_resonance(effect: Effect, rpm: float) -> bool:

@@ -44,7 +44,8 @@ def test_effect_is_found_and_fitted(tmp_path, name):
 def test_nominal_recording_names_nothing(tmp_path):
     rec = simulate(PlantConfig(rpm=187.3, cycles=10, seed=5))
     r = run(tmp_path, rec)
-    assert r["schema"] == "ked_twin.close_loop/1"
+    assert r["schema"] == "ked_twin.close_loop/2"
+    assert r["effects"] == []
     assert r["effect"] is None
     assert r["error_after"] == r["error_before"]
     assert r["speed_rpm"] == pytest.approx(187.3, rel=2e-3)  # found from the tachometer alone
@@ -53,13 +54,70 @@ def test_nominal_recording_names_nothing(tmp_path):
 
 def test_effect_outside_the_list_is_described_not_forced(tmp_path):
     """A physical change EFFECTS.md lacks: a stiffer rocker shaft (k5 + 40 %, a reinforced
-    rocker), which no candidate parametrises. Whatever is named must not make things worse."""
+    rocker), which no candidate parametrises. The residual is described where the rocker's
+    ringing is (the rises and the return, 100-500 Hz); an effect named must not be worse."""
     rec = simulate(PlantConfig(rpm=203.0, cycles=10, seed=8, noise_rel=0.003),
-                   machine=load_plant(k5=load_plant().k5 * 1.4))
+                   machine=load_plant(k5=9745.0 * 1.4))
     r = run(tmp_path, rec)
     assert r["error_after"]["nrmse"] <= r["error_before"]["nrmse"] + 1e-12
-    assert r["residual"]["relative_rms"] > 0.0 and r["residual"]["top_orders"]
-    assert r["reason"]
+    where = r["residual"]["where_cam_angle_deg"]
+    dwell = sum(v for k, v in where.items() if int(k.split("-")[0]) in (300, 330))
+    assert dwell < 0.2, where  # the last dwell, far from the cam's motion, is quiet
+    bands = r["residual"]["bands"]
+    assert bands["100-200 Hz"] + bands["200-500 Hz"] > 0.5, bands
+
+
+def test_process_load_residual_is_described_in_its_window(tmp_path):
+    """The residual's description names the window where the load acts."""
+    load = {"name": "process_load",
+            "parameters": {"torque": 1.5, "from_deg": 215.0, "to_deg": 262.0}}
+    rec = simulate(PlantConfig(rpm=251.0, cycles=10, seed=12, noise_rel=0.003), [load])
+    r = run(tmp_path, rec)
+    where = r["residual"]["where_cam_angle_deg"]
+    inside = sum(v for k, v in where.items() if 180 <= int(k.split("-")[0]) < 300)
+    assert inside > 2 * 4 / 12, where  # twice its share of the cycle
+    assert r["effects"][0]["name"] == "process_load"
+    p = r["effects"][0]["parameters"]
+    assert abs(p["from_deg"] - 215.0) < 10 and abs(p["to_deg"] - 262.0) < 10
+
+
+@pytest.mark.parametrize("deg", [1.0, 3.0, 10.0])
+def test_tachometer_offset_is_estimated_and_blames_nothing(tmp_path, deg):
+    rec = simulate(PlantConfig(rpm=250.0, cycles=8, seed=20 + int(deg), noise_rel=0.003,
+                               tacho_offset_deg=deg))
+    r = run(tmp_path, rec)
+    assert r["effects"] == [], r["effects"]
+    assert abs(r["tacho_offset_deg"]["value"] - deg) < 0.3, r["tacho_offset_deg"]
+
+
+def test_two_speeds_fit_one_machine(tmp_path):
+    """The machine restarted at another speed: never one average nor one noise floor; one
+    belt fitted to both, the error reported per part."""
+    rec = simulate(PlantConfig(segments=((280.0, 6), (320.0, 6)), seed=31, noise_rel=0.003),
+                   [{"name": "belt_stiffness_loss", "parameters": {"k4": 3000.0}}])
+    r = run(tmp_path, rec)
+    assert len(r["speeds_rpm"]) == 2
+    assert [e["name"] for e in r["effects"]] == ["belt_stiffness_loss"]
+    assert abs(r["effects"][0]["parameters"]["k4"] - 3000.0) < 0.1 * (4378.0 - 3000.0)
+    assert len(r["error_after"]["parts"]) == 2
+    assert all(p["nrmse"] < 0.03 for p in r["error_after"]["parts"]), r["error_after"]
+
+
+def test_the_loop_can_be_iterated(tmp_path):
+    """close_loop --machine REPORT.machine.yaml starts from what the first run found."""
+    load = {"name": "process_load",
+            "parameters": {"torque": 1.8, "from_deg": 215.0, "to_deg": 262.0}}
+    rec = simulate(PlantConfig(rpm=302.7, cycles=10, seed=2, noise_rel=0.003), [load])
+    first = run(tmp_path, rec, "first")
+    assert [e["name"] for e in first["effects"]] == ["process_load"]
+    bag = tmp_path / "first"
+    out = tmp_path / "second.json"
+    assert main([str(bag), "--json", str(out), "--no-figures", "--machine",
+                 str(tmp_path / "first.machine.yaml")]) == 0
+    second = json.loads(out.read_text())
+    assert second["error_before"]["nrmse"] == pytest.approx(first["error_after"]["nrmse"],
+                                                             rel=0.05)
+    assert second["effects"] == []
 
 
 def test_augmented_machine_loads(tmp_path):
@@ -69,6 +127,7 @@ def test_augmented_machine_loads(tmp_path):
     m = load_machine(tmp_path / "k4.machine.yaml")
     assert r["effect"]["name"] == "belt_stiffness_loss"
     assert m.k4 == pytest.approx(r["effect"]["parameters"]["k4"])
+    assert [e["name"] for e in m.extra["effects"]] == ["belt_stiffness_loss"]
 
 
 @pytest.mark.parametrize("case", ["missing", "too_short", "no_tacho"])

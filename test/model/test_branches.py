@@ -1,0 +1,24 @@
+"""Branches: the steady responses of the nominal machine at one speed, from several starts."""
+
+import numpy as np
+
+from ked_twin.model.branches import find_branches
+from ked_twin.model.machine import nominal
+
+
+def test_multistable_speed_has_a_periodic_branch_the_rigid_shooting_misses():
+    """At 175 rpm shooting from the rigid state lands on a rattling response; a machine run up
+    from rest repeats its cycle (MODEL.md's reference settles there)."""
+    bs = find_branches(nominal(), 175.0)
+    assert len(bs) >= 2
+    assert bs[0].periodic and bs[0].change < 0.01
+    assert any(not b.periodic for b in bs)
+    assert any(b.origin == "shooting from the rigid state" and not b.periodic for b in bs)
+
+
+def test_single_branch_speed_gives_one_response():
+    bs = find_branches(nominal(), 160.0)
+    assert len(bs) == 1 and bs[0].periodic
+    peak = max(bs[0].peaks)
+    assert 1900 < peak < 2300  # MODEL.md: about 2100 rad/s^2 at 160 rpm
+    assert np.isfinite(bs[0].x0).all()
