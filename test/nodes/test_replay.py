@@ -121,7 +121,7 @@ def test_close_loop_service_on_live_cycles(tmp_path):
     rep = comp.last_report
     assert rep["effect"]["name"] == "process_load"
     assert rep["error_after"]["nrmse"] < 0.5 * rep["error_before"]["nrmse"]
-    assert load_machine(out).extra["effect"]["name"] == "process_load"
+    assert load_machine(out).extra["effects"][0]["name"] == "process_load"
 
 
 @pytest.mark.parametrize("case", ["missing", "empty_dir", "random_bytes", "random_bytes_sqlite",
