@@ -41,9 +41,9 @@ class PlantConfig:
     between them during which no sample is recorded. fs: DAQ rate (Hz). Sensor noise: white,
     noise_std m/s^2 if given, else noise_rel times the signal's rms. Tachometer: fires when
     alpha2 rises through 2*pi*k + tacho_offset_deg, plus Gaussian jitter (tacho_jitter_s, s).
-    v_s: friction regularization (rad/s). tol: the steady state is accepted when two plain
-    cycles' rocker accelerations differ by less than tol (rms, relative), within
-    max_warmup_cycles cycles (else the recording says converged=False). step_factor scales
+    v_s: friction regularization (rad/s). tol: the steady state is accepted when plain
+    cycles' rocker accelerations repeat within tol (rms, relative; two consecutive pairs),
+    within max_warmup_cycles cycles (else the recording says converged=False). step_factor scales
     the integration step (1: the stability-limited step; 0.5 halves it).
     meshing_angle: belt_meshing's "angle of its driving pulley" on element 4: "pulley" is the
     follower pulley's own angle beta3, "upstream" that angle reduced to the rocker axis
