@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..model import effects
+from ..model.branches import find_branches
 from ..model.integrate import C, steady_state
 from ..model.machine import Machine
 
@@ -29,6 +30,7 @@ class TwinCycle:
     ddgamma5: np.ndarray
     periodic: bool
     change: float
+    x0: np.ndarray | None = None   # state at the cycle start: continuation to nearby speeds
 
     @property
     def period(self) -> float:
@@ -56,22 +58,29 @@ def align_to_tacho(rec: np.ndarray, rpm: float) -> tuple[np.ndarray, np.ndarray,
 
 
 def twin_cycle(m: Machine, rpm: float, p: np.ndarray | None = None,
-               tab: np.ndarray | None = None) -> TwinCycle:
-    """Steady state of machine m at rpm (shooting), as a TwinCycle aligned to the tachometer.
+               tab: np.ndarray | None = None, x0: np.ndarray | None = None) -> TwinCycle:
+    """The steady cycle of machine m at rpm, as a TwinCycle aligned to the tachometer.
 
-    An effect the machine file carries is applied (except a measurement one, sensor_gravity,
-    which changes what the sensor reads, not the rocker's motion compared here).
+    From x0 (a nearby speed's steady state: continuation, the way a machine changes speed)
+    when that repeats; otherwise the steadiest of the branches at that speed
+    (model.branches), never simply the first response a shooting meets. An effect the
+    machine file carries is applied (a measurement one changes what the sensor reads, not the
+    rocker's motion compared here).
     """
     if p is None and tab is None:
         m, p, tab = effects.apply(m, rpm, effects.from_machine(m))
-    ss = steady_state(m, rpm, p=p, tab=tab)
+    ss = steady_state(m, rpm, p=p, tab=tab, x0=x0) if x0 is not None else None
+    if ss is None or not ss.periodic:
+        ss = find_branches(m, rpm, p, tab)[0].steady
     tau, rows, _ = align_to_tacho(ss.cycle, rpm)
     return TwinCycle(rpm=rpm, tau=tau, ddgamma5=rows[:, C["ddgamma5"]], periodic=ss.periodic,
-                     change=ss.change)
+                     change=ss.change, x0=ss.x0)
 
 
 class TwinCache:
-    """Twin cycles by speed, rounded to `resolution_rpm`: a recording's cycles share a few."""
+    """Twin cycles by speed, rounded to `resolution_rpm`: a recording's cycles share a few.
+
+    A new speed within 3 % of a cached one continues from it (cheap, and on the same branch)."""
 
     def __init__(self, m: Machine, resolution_rpm: float = 0.05, maxsize: int = 64):
         self.m = m
@@ -83,9 +92,12 @@ class TwinCache:
         key = round(round(rpm / self.res) * self.res, 6)
         tc = self._cache.get(key)
         if tc is None:
+            near = min(self._cache, key=lambda k: abs(k - key), default=None)
+            x0 = (self._cache[near].x0 if near is not None and abs(near / key - 1) < 0.03
+                  else None)
             if len(self._cache) >= self.maxsize:
                 self._cache.pop(next(iter(self._cache)))
-            tc = self._cache[key] = twin_cycle(self.m, key)
+            tc = self._cache[key] = twin_cycle(self.m, key, x0=x0)
         return tc
 
 

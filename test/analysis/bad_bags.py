@@ -78,11 +78,14 @@ def make(case: str, where: Path, seed: int = 1) -> Path:
         keep = np.concatenate([np.ones(half, bool), np.arange(rec.t.size - half) % 2 == 0])
         rec.t, rec.a_t = rec.t[keep], rec.a_t[keep]
     elif case == "speed_change":
+        # the machine steps to 330 rpm at a tachometer pulse: each part is a steady state
         later = simulate(PlantConfig(rpm=330.0, cycles=5, fs=2500.0, seed=seed + 1))
-        shift = rec.t[-1] + 1.0 / 2500.0 - later.t[0]
-        rec = Recording(np.concatenate([rec.t, later.t + shift]),
-                        np.concatenate([rec.a_t, later.a_t]),
-                        np.concatenate([rec.tacho, later.tacho + shift]), rec.source)
+        a_end, b_start = rec.tacho[-1], later.tacho[0]
+        keep_a, keep_b = rec.t < a_end, later.t >= b_start
+        shift = a_end - b_start
+        rec = Recording(np.concatenate([rec.t[keep_a], later.t[keep_b] + shift]),
+                        np.concatenate([rec.a_t[keep_a], later.a_t[keep_b]]),
+                        np.concatenate([rec.tacho, later.tacho[1:] + shift]), rec.source)
     elif case == "gap":
         drop = (rec.t > rec.tacho[2] + 0.05) & (rec.t < rec.tacho[2] + 0.08)  # 30 ms lost
         rec.t, rec.a_t = rec.t[~drop], rec.a_t[~drop]
