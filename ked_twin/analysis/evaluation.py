@@ -22,6 +22,10 @@ from ..model.integrate import C, SteadyState, steady_state
 from ..model.machine import Machine
 
 TWO_PI = 2.0 * math.pi
+# steps per period of the highest mode for the analysis: twice the live twin's. Against an
+# independent nominal machine (the plant, tanh friction) 10 give 0.7 % NRMSE, 20 give 0.3-0.5 %
+# (the rest is the regularization itself), at little cost: the shooting dominates
+STEPS = 20
 
 
 def grid_size(rpm: float, fs: float) -> int:
@@ -67,7 +71,7 @@ class Evaluator:
         self.own: Effects = fx.from_machine(m)
         if branch is None:
             m0, p, nodes = fx.apply(m, rpm, self.own)
-            branches = branches or find_branches(m0, rpm, p, nodes)
+            branches = branches or find_branches(m0, rpm, p, nodes, spp=STEPS)
             branch = branches[0]
         self.branches = branches or [branch]
         self.branch = branch
@@ -109,7 +113,7 @@ class Evaluator:
         else:
             m2, p, nodes = fx.apply(self.m, self.rpm, self.own + dyn)
             ss = steady_state(m2, self.rpm, p=p, tab=nodes, x0=self.x0, max_newton=6,
-                              check_cycles=2)
+                              check_cycles=2, steps_per_period=STEPS)
             if ss.change > max(5e-3, 3 * self.nominal_change):
                 ss = _better(ss, m2, self.rpm, p, nodes, self.x0)
             out = ss.cycle
@@ -153,8 +157,9 @@ class Evaluator:
 def _better(ss: SteadyState, m: Machine, rpm: float, p, nodes, x0) -> SteadyState:
     """Far from the branch's orbit after a warm start: let the machine settle from there first
     (a parameter change, as continuation), never from rest (which may land on another branch)."""
-    x = transient(m, rpm, x0, 20.0, p, nodes)
-    ss2 = steady_state(m, rpm, p=p, tab=nodes, x0=x, max_newton=8, check_cycles=2)
+    x = transient(m, rpm, x0, 20.0, p, nodes, STEPS)
+    ss2 = steady_state(m, rpm, p=p, tab=nodes, x0=x, max_newton=8, check_cycles=2,
+                       steps_per_period=STEPS)
     return ss2 if ss2.change < ss.change else ss
 
 

@@ -217,8 +217,8 @@ def _dedupe(cands: list[dict], keys: tuple[str, ...], min_sep: float, k: int) ->
     """The first k candidates at least min_sep apart in the given (angle) keys."""
     out: list[dict] = []
     for c in cands:
-        if all(any(abs((c[x] - o[x] + 180) % 360 - 180) >= min_sep for x in keys) or
-               any(c[x] != o[x] for x in c if x not in keys) for o in out):
+        if all(any(abs((c[x] - o[x] + 180) % 360 - 180) >= min_sep for x in keys)
+               for o in out):
             out.append(c)
         if len(out) == k:
             break
@@ -226,13 +226,13 @@ def _dedupe(cands: list[dict], keys: tuple[str, ...], min_sep: float, k: int) ->
 
 
 def fit_meshing(ev, target):
-    """A tooth-meshing error: screened by the rocker's quasi-static response to
-    amplitude*sin(teeth * pulley angle) for every element and tooth count, then sized and
-    refined on the model."""
+    """A tooth-meshing error: on belts 1 and 2 screened by the rocker's quasi-static response to
+    amplitude*sin(teeth * pulley angle), on belt 4 every tooth count on the model; sized on
+    the linear response, refined on the model."""
     a_lo, a_hi = bounds("belt_meshing")["amplitude"]
     t_lo, t_hi = (round(v) for v in bounds("belt_meshing")["teeth"])
     r = target - ev.nominal
-    pulley = {1: None, 2: "alpha1", 4: "beta3"}  # element 1's driving pulley is the input
+    pulley = {1: None, 2: "alpha1"}  # element 1's driving pulley is the input
     cands = []
     for el, col in pulley.items():
         for teeth in range(t_lo, t_hi + 1):
@@ -244,18 +244,21 @@ def fit_meshing(ev, target):
             _, err = _lsq(fs, r)
             cands.append((err, {"element": float(el), "teeth": float(teeth)}))
     cands.sort(key=lambda x: x[0])
-    screened = [p for _, p in cands[:9]]
+    # the follower -> rocker belt is where a meshing error shows, amplified by the belt and
+    # rocker modes the screen above ignores: every tooth count runs on the model there
+    screened = [p for _, p in cands[:8]] + [{"element": 4.0, "teeth": float(t)}
+                                            for t in range(t_lo, t_hi + 1)]
     best = _best_of(ev, target, "belt_meshing", screened, "amplitude", 4e-4)[0]
     return refine(ev, target, "belt_meshing", ["amplitude"], [best["amplitude"]], [a_lo], [a_hi],
                   {"teeth": best["teeth"], "element": best["element"]}, max_nfev=12)
 
 
 def fit_process_load(ev, target):
-    """A Coulomb load on the rocker inside a window: the responses of 10-degree sectors,
+    """A Coulomb load on the rocker inside a window: the responses of 5-degree sectors,
     superposed, rank every window; the best few run on the full model and are refined."""
     t_hi = bounds("process_load")["torque"][1]
     r = target - ev.nominal
-    T0, width = 1.0, 10
+    T0, width = 1.0, 5
     sectors = [_linear(ev, lambda v, a=a: Effect("process_load", {
         "torque": v, "from_deg": float(a), "to_deg": float(a + width)}), T0)
         for a in range(0, 360, width)]
@@ -270,15 +273,43 @@ def fit_process_load(ev, target):
                 cands.append((err, {"torque": float(min(c, t_hi)), "from_deg": float(i * width),
                                     "to_deg": float(i * width + k * width)}))
     cands.sort(key=lambda x: x[0])
-    top = [p for _, p in cands[:4]]
+    top = _dedupe([p for _, p in cands], ("from_deg", "to_deg"), 5.0, 6)
+    # the edges step the acceleration: the residual's largest jumps are edge candidates
+    jumps = _jumps(r, ev.alpha2)
+    top += [{**p, e: j} for p in top[:3] for e in ("from_deg", "to_deg") for j in jumps
+            if abs((j - p[e] + 180) % 360 - 180) < 30]
     best = min(top, key=lambda p: sse(ev, target, "process_load", p))
-    a, b = best["from_deg"], best["to_deg"]
-    q = coordinate(ev, target, "process_load", best, {
-        "torque": (0.0, min(2.5 * best["torque"] + 0.3, t_hi)), "from_deg": (a - 9, a + 9),
-        "to_deg": (b - 9, b + 9)}, sweeps=3)
+    # an edge switches T/J5 of acceleration on or off and the rocker rings from it: the cost
+    # ripples with the ringing period (a few degrees), so the edges are scanned finely
+    q = dict(best)
+    for _ in range(2):
+        for edge in ("from_deg", "to_deg"):
+            grid = q[edge] + np.arange(-6.0, 6.01, 0.5)
+            q[edge] = float(min(grid, key=lambda v, e=edge: sse(ev, target, "process_load",
+                                                                 {**q, e: float(v)})))
+        q = coordinate(ev, target, "process_load", q, {
+            "torque": (0.0, min(2.5 * q["torque"] + 0.3, t_hi))}, sweeps=1)
+    a, b, t = q["from_deg"], q["to_deg"], q["torque"]
+    q = refine(ev, target, "process_load", ["torque", "from_deg", "to_deg"], [t, a, b],
+               [0.0, a - 0.5, b - 0.5], [min(2 * t + 0.3, t_hi), a + 0.5, b + 0.5], {},
+               max_nfev=12)
     q["from_deg"] %= 360.0
     q["to_deg"] %= 360.0
     return q
+
+
+def _jumps(r: np.ndarray, alpha2: np.ndarray, k: int = 8) -> list[float]:
+    """Cam angles (deg) of the k largest steps of a residual, 3 degrees apart."""
+    dr = np.abs(np.roll(r, -1) - r)
+    ang = np.degrees(alpha2)
+    out: list[float] = []
+    for i in np.argsort(dr)[::-1]:
+        a = float(ang[(i + 1) % r.size])
+        if all(abs((a - b + 180) % 360 - 180) > 3.0 for b in out):
+            out.append(a)
+        if len(out) == k:
+            break
+    return out
 
 
 def fit_offset(ev, target):

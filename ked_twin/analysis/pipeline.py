@@ -25,7 +25,7 @@ from ..model.modal import natural_frequencies
 from . import offset as tacho_offset
 from . import screen
 from .compare import complete_cycles
-from .evaluation import Evaluator, grid_size
+from .evaluation import STEPS, Evaluator, grid_size
 from .evaluation import lowpass as _lowpass
 from .recording import Recording
 from .selection import Experiment, Selection, pooled, select, split, spread
@@ -110,7 +110,7 @@ def attach_twins(exps: list[Experiment], m: Machine, say: Callable[[str], None])
     info = {}
     for e in exps:
         m0, p, nodes = fx.apply(m, e.rpm, own)
-        branches = find_branches(m0, e.rpm, p, nodes)
+        branches = find_branches(m0, e.rpm, p, nodes, spp=STEPS)
         n = e.fit.shape[1]
         target = e.fit_mean
         best = None
@@ -171,8 +171,8 @@ def analyse(recordings: list[tuple[Recording, str]], m: Machine,
         w = 1 / us**2
         phi = float(np.angle(np.sum(w * np.exp(1j * phis))))
         u = float(1 / math.sqrt(np.sum(w)))
-        if abs(math.degrees(phi)) < START_OFFSET_DEG:
-            phi = 0.0  # a small one is left to the selection, with the effects (nuisance)
+        if abs(math.degrees(phi)) < START_OFFSET_DEG or not _explains(ex, phi):
+            phi = 0.0  # left to the selection, with the effects (nuisance)
         for e in ex:
             e.ev.set_offset(phi)
         offsets.append((phi, u))
@@ -197,6 +197,15 @@ def analyse(recordings: list[tuple[Recording, str]], m: Machine,
     a = Analysis(exps, sel, phi, u, notes, candidates)
     a.seconds = time.perf_counter() - t_start
     return a
+
+
+def _explains(exps: list[Experiment], phi: float) -> bool:
+    """Whether an offset is what the recording shows: seen from it the nominal twin's error
+    at least halves. A twin far from the recording (a large effect) matches it no better at
+    any offset, and the best of them is no measurement of the tachometer."""
+    def err(f: float) -> float:
+        return sum(float(np.sum((e.ev.nominal_at(f) - e.fit_mean) ** 2)) for e in exps)
+    return err(phi) < 0.25 * err(0.0)
 
 
 def _count(rec: Recording) -> int:

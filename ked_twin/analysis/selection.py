@@ -236,12 +236,12 @@ def _best_pair(exps, fits: list[Candidate], say, workers) -> Candidate | None:
                   and c.name not in fx.NUISANCE]
         pairs += _fit_all(exps, others, first.model, say, workers)[:4 if k == 0 else 1]
     pairs.sort(key=lambda c: c.select_nrmse)
-    # one sweep of backfitting ranks the pairs, more sweeps settle the best of them
-    models = sorted((backfit(exps, c.model, sweeps=1) for c in pairs[:4]),
+    # a scan of the first effect's size ranks the pairs, backfitting settles the best of them
+    models = sorted((_profile_scan(exps, c.model, cheap=c.seconds < 2.0) for c in pairs[:4]),
                     key=lambda mdl: pooled(exps, "fit", mdl, weighted=True)[0])
     if not models:
         return None
-    model = backfit(exps, _profile_scan(exps, models[0]), sweeps=4)
+    model = backfit(exps, models[0], sweeps=4)
     err = pooled(exps, "select", model, weighted=True)[0]
     say(f"  {' + '.join(e.name for e in model)} backfitted: select nrmse {err:.4f}")
     last = model[-1]
@@ -249,9 +249,10 @@ def _best_pair(exps, fits: list[Candidate], say, workers) -> Candidate | None:
                      fit_nrmse=pooled(exps, "fit", model, weighted=True)[0])
 
 
-def _profile_scan(exps: list[Experiment], model: Effects) -> Effects:
-    """The first effect's size scaled down and up, the second refitted on each: the first
-    effect fitted alone takes more than its share, and backfitting alone can stall there."""
+def _profile_scan(exps: list[Experiment], model: Effects, cheap: bool = False) -> Effects:
+    """The first effect's size scaled down and up, the second refitted on each (its whole
+    fit where that is cheap, else refined locally): the first effect fitted alone takes more
+    than its share, and backfitting alone can stall there."""
     if len(model) != 2 or model[0].name in fx.NUISANCE:
         return model
     first, second = model
@@ -259,9 +260,17 @@ def _profile_scan(exps: list[Experiment], model: Effects) -> Effects:
     best = (pooled(exps, "fit", model, weighted=True)[0], model)
     for f in (0.6, 0.75, 0.9, 1.1):
         scaled = Effect(first.name, {**first.parameters, size: first.parameters[size] * f})
-        c = fit_candidate(exps, second.name, (scaled,))
-        if c.error is None and c.fit_nrmse < best[0]:
-            best = (c.fit_nrmse, c.model)
+        if cheap:
+            c = fit_candidate(exps, second.name, (scaled,))
+            if c.error is not None:
+                continue
+            cand, err = c.model, c.fit_nrmse
+        else:
+            cand = (scaled, *joint_refine(exps, (second,), (scaled,), max_nfev=12,
+                                          check=False))
+            err = pooled(exps, "fit", cand, weighted=True)[0]
+        if err < best[0]:
+            best = (err, cand)
     return best[1]
 
 
@@ -324,18 +333,22 @@ def _unpack(effects: Effects, x) -> Effects:
     return tuple(out)
 
 
-def joint_refine(exps: list[Experiment], effects: Effects) -> Effects:
-    """Every continuous parameter of every effect at once, on the fit cycles."""
+def joint_refine(exps: list[Experiment], effects: Effects, base: Effects = (),
+                 max_nfev: int | None = None, check: bool = True) -> Effects:
+    """Every continuous parameter of every effect at once, on the fit cycles, with `base`
+    underneath unchanged. check: keep the result only if the select cycles agree."""
     x0, lo, hi = _pack(effects)
     target = _target(exps)
 
     def resid(x):
-        return (_model(exps, _unpack(effects, x)) - target) / math.sqrt(target.size)
+        return (_model(exps, base + _unpack(effects, x)) - target) / math.sqrt(target.size)
 
-    x = normalized_lsq(resid, x0, lo, hi, max_nfev=8 * len(x0))
+    x = normalized_lsq(resid, x0, lo, hi, max_nfev=max_nfev or 8 * len(x0))
     refined = _unpack(effects, x)
-    before = pooled(exps, "select", effects, weighted=True)[0]
-    after = pooled(exps, "select", refined, weighted=True)[0]
+    if not check:
+        return refined
+    before = pooled(exps, "select", base + effects, weighted=True)[0]
+    after = pooled(exps, "select", base + refined, weighted=True)[0]
     return refined if after <= before * 1.01 else effects
 
 

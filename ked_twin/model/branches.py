@@ -14,7 +14,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .integrate import C, SteadyState, cycle_change, make_sim, shift_per_cycle, steady_state
+from .integrate import (
+    STEPS_PER_PERIOD,
+    C,
+    SteadyState,
+    cycle_change,
+    make_sim,
+    shift_per_cycle,
+    steady_state,
+)
 from .machine import Machine
 
 TRANSIENT_S = 60.0      # machine time of the run-up from rest, s (zeta*omega of the 6 Hz mode
@@ -53,9 +61,10 @@ class Branch:
 
 
 def transient(m: Machine, rpm: float, x: np.ndarray | None = None, seconds: float = TRANSIENT_S,
-              p: np.ndarray | None = None, tab: np.ndarray | None = None) -> np.ndarray:
+              p: np.ndarray | None = None, tab: np.ndarray | None = None,
+              spp: float = STEPS_PER_PERIOD) -> np.ndarray:
     """The cycle-start state after `seconds` of plain running from x (default: from rest)."""
-    sim = make_sim(m, rpm, p, tab)
+    sim = make_sim(m, rpm, p, tab, steps_per_period=spp)
     n = round(sim.period / sim.dt)
     if x is not None:
         sim.set_state(np.asarray(x, dtype=float), 0.0)
@@ -69,35 +78,39 @@ def transient(m: Machine, rpm: float, x: np.ndarray | None = None, seconds: floa
     return x
 
 
-def _starts(m: Machine, rpm: float, p, tab, seed: int, neighbours: tuple[float, ...]):
+def _starts(m: Machine, rpm: float, p, tab, seed: int, neighbours: tuple[float, ...], spp):
     """(origin, start state or None for shooting from rest) in the order they are tried."""
     yield "shooting from the rigid state", None
-    rest = transient(m, rpm, p=p, tab=tab)
+    rest = transient(m, rpm, p=p, tab=tab, spp=spp)
     yield "run-up from rest", rest
     rng = np.random.default_rng(seed)
     for k, amp in enumerate((0.05, 0.3)):
         x = rest.copy()
         x[5:] *= 1.0 + amp * rng.standard_normal(5)
-        yield f"perturbed {amp:.0%} ({k + 1})", transient(m, rpm, x, 20.0, p, tab)
+        yield f"perturbed {amp:.0%} ({k + 1})", transient(m, rpm, x, 20.0, p, tab, spp)
     x = rest.copy()
     x[6] *= 1.25  # the camshaft swinging hard: the wild side of a multistable speed
-    yield "high amplitude", transient(m, rpm, x, 20.0, p, tab)
+    yield "high amplitude", transient(m, rpm, x, 20.0, p, tab, spp)
     for r in neighbours:
         if r > 0:
-            x = steady_state(m, r, x0=transient(m, r, seconds=30.0)).x0
-            yield f"continued from {r:g} rpm", transient(m, rpm, x, 10.0, p, tab)
+            x = steady_state(m, r, x0=transient(m, r, seconds=30.0, spp=spp),
+                             steps_per_period=spp).x0
+            yield f"continued from {r:g} rpm", transient(m, rpm, x, 10.0, p, tab, spp)
 
 
 def find_branches(m: Machine, rpm: float, p: np.ndarray | None = None,
                   tab: np.ndarray | None = None, seed: int = 0,
                   neighbours: tuple[float, ...] | None = None,
-                  check_cycles: int = 6) -> list[Branch]:
-    """The distinct steady responses of machine m at rpm, periodic ones first, then by change."""
+                  check_cycles: int = 6, spp: float = STEPS_PER_PERIOD) -> list[Branch]:
+    """The distinct steady responses of machine m at rpm, periodic ones first, then by change.
+
+    spp: integration steps per period of the highest mode (integrate.STEPS_PER_PERIOD)."""
     if neighbours is None:
         neighbours = (rpm - 15.0, rpm + 15.0)
     found: list[Branch] = []
-    for origin, x in _starts(m, rpm, p, tab, seed, neighbours):
-        ss = steady_state(m, rpm, p=p, tab=tab, x0=x, check_cycles=check_cycles)
+    for origin, x in _starts(m, rpm, p, tab, seed, neighbours, spp):
+        ss = steady_state(m, rpm, p=p, tab=tab, x0=x, check_cycles=check_cycles,
+                          steps_per_period=spp)
         b = Branch(ss, origin)
         a = b.mean_accel
         if all(cycle_change(a, o.mean_accel) > SAME_BRANCH for o in found):

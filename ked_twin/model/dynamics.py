@@ -127,8 +127,10 @@ def smooth_forces(p, tab, t, a1, a2, b3, g4, g5, v1, v2, v3, v4, v5):
     """Elastic, viscous and position-dependent torques on each inertia (N m), from scalars.
 
     Friction is left out: the caller resolves it (set-valued in the integrator, regularized in
-    the reference). Returns (F1..F5, gap1, gap2, gap4, dalpha0, T3, T4, T5); gap_i says element
-    i is traversing its backlash, where its traverse friction acts. With the rigid drive,
+    the reference). Returns (F1..F5, gap1, gap2, gap4, dalpha0, T3, T4, T5, r1, r2, r4); gap_i
+    says element i is traversing its backlash, where its traverse friction acts on the sliding
+    rate ddelta_i, and r_i is the part of that rate a meshing error adds (its delta gains the
+    error, so its rate does too). With the rigid drive,
     alpha1 = alpha2 = alpha0 whatever is passed.
     """
     a0, da0, _ = input_motion(p, t)
@@ -136,18 +138,19 @@ def smooth_forces(p, tab, t, a1, a2, b3, g4, g5, v1, v2, v3, v4, v5):
     if p[RIGID] != 0.0:
         a1 = a2 = a0
         v1 = v2 = da0
-    e, de = _te(p, 1, a0, da0)
-    T1, gap1 = backlash_torque(a0 - a1 + e, da0 - v1 + de, p[K1], q_ * p[K1], p[G1])
-    e, de = _te(p, 2, a1, v1)
-    T2, gap2 = backlash_torque(a1 - a2 + e, v1 - v2 + de, p[K2], q_ * p[K2], p[G2])
+    e, r1 = _te(p, 1, a0, da0)
+    T1, gap1 = backlash_torque(a0 - a1 + e, da0 - v1 + r1, p[K1], q_ * p[K1], p[G1])
+    e, r2 = _te(p, 2, a1, v1)
+    T2, gap2 = backlash_torque(a1 - a2 + e, v1 - v2 + r2, p[K2], q_ * p[K2], p[G2])
     B, tc = cam_eval(tab, a2)
     T3 = cam_torque(B - b3, tc * v2 - v3, p[K3L], p[K3H], q_, p[G3])
     tb = p[TAUB]
-    e, de = _te(p, 4, b3, v3)
-    T4, gap4 = backlash_torque(tb * b3 - g4 + e, tb * v3 - v4 + de, p[K4], q_ * p[K4], p[G4])
+    e, r4 = _te(p, 4, b3, v3)
+    T4, gap4 = backlash_torque(tb * b3 - g4 + e, tb * v3 - v4 + r4, p[K4], q_ * p[K4], p[G4])
     T5 = p[K5] * (g4 - g5) + q_ * p[K5] * (v4 - v5)
     F5 = T5 - p[UNB_T] * math.sin(g5 + p[UNB_PH]) if p[UNB_T] != 0.0 else T5
-    return (T1 - T2, T2 - tc * T3, T3 - tb * T4, T4 - T5, F5, gap1, gap2, gap4, da0, T3, T4, T5)
+    return (T1 - T2, T2 - tc * T3, T3 - tb * T4, T4 - T5, F5, gap1, gap2, gap4, da0, T3, T4, T5,
+            r1, r2, r4)
 
 
 @njit(cache=True, error_model="numpy")
@@ -160,20 +163,20 @@ def rhs_regularized(t: float, y: np.ndarray, p: np.ndarray, tab: np.ndarray,
     a0, da0, dda0 = input_motion(p, t)
     if p[RIGID] != 0.0:
         v[0] = v[1] = da0
-    F[0], F[1], F[2], F[3], F[4], gap1, gap2, gap4, da0, _, _, _ = smooth_forces(
+    F[0], F[1], F[2], F[3], F[4], gap1, gap2, gap4, da0, _, _, _, r1, r2, r4 = smooth_forces(
         p, tab, t, q[0], q[1], q[2], q[3], q[4], v[0], v[1], v[2], v[3], v[4])
     F[0] -= p[MF1] * smooth_sign(v[0], v_s)
     F[1] -= p[MF2] * smooth_sign(v[1], v_s)
     F[2] -= p[MF3] * smooth_sign(v[2], v_s)
     F[3] -= p[MF4] * smooth_sign(v[3], v_s)
     if gap1:
-        F[0] += p[MFB1] * smooth_sign(da0 - v[0], v_s)
+        F[0] += p[MFB1] * smooth_sign(da0 + r1 - v[0], v_s)
     if gap2:
-        t2 = p[MFB2] * smooth_sign(v[0] - v[1], v_s)
+        t2 = p[MFB2] * smooth_sign(v[0] - v[1] + r2, v_s)
         F[0] -= t2
         F[1] += t2
     if gap4:
-        t4 = p[MFB4] * smooth_sign(p[TAUB] * v[2] - v[3], v_s)
+        t4 = p[MFB4] * smooth_sign(p[TAUB] * v[2] - v[3] + r4, v_s)
         F[2] -= p[TAUB] * t4
         F[3] += t4
     if in_window(p, q[1] if p[RIGID] == 0.0 else a0):

@@ -89,8 +89,10 @@ def _coulomb(v, b):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _coupled_friction(p, dt, da0, gap1, gap2, gap4, window, rigid, v, J, Jinv, vs, contacts):
-    """Friction contacts coupling inertias (traverse friction in a backlash, process load).
+def _coupled_friction(p, dt, da0, gap1, gap2, gap4, window, rigid, v, J, Jinv, vs, contacts,
+                      r1, r2, r4):
+    """Friction contacts coupling inertias (traverse friction in a backlash, process load);
+    r_i: the sliding rate a meshing error adds in backlash i.
 
     vs holds the velocities before any friction; they are resolved together with the Coulomb
     friction of the inertias, by projected Gauss-Seidel, into v.
@@ -99,11 +101,12 @@ def _coupled_friction(p, dt, da0, gap1, gap2, gap4, window, rigid, v, J, Jinv, v
     first = 2 if rigid else 0
     if not rigid:
         if gap1 and p[d.MFB1] > 0.0:
-            nc = _add_contact(contacts, nc, 0, -1.0, -1, 0.0, da0, p[d.MFB1] * dt, 0.0, Jinv)
+            nc = _add_contact(contacts, nc, 0, -1.0, -1, 0.0, da0 + r1, p[d.MFB1] * dt, 0.0,
+                              Jinv)
         if gap2 and p[d.MFB2] > 0.0:
-            nc = _add_contact(contacts, nc, 0, 1.0, 1, -1.0, 0.0, p[d.MFB2] * dt, 0.0, Jinv)
+            nc = _add_contact(contacts, nc, 0, 1.0, 1, -1.0, r2, p[d.MFB2] * dt, 0.0, Jinv)
     if gap4 and p[d.MFB4] > 0.0:
-        nc = _add_contact(contacts, nc, 2, p[d.TAUB], 3, -1.0, 0.0, p[d.MFB4] * dt, 0.0, Jinv)
+        nc = _add_contact(contacts, nc, 2, p[d.TAUB], 3, -1.0, r4, p[d.MFB4] * dt, 0.0, Jinv)
     if window:
         nc = _add_contact(contacts, nc, 4, 1.0, -1, 0.0, 0.0, p[d.PL_T] * dt, 0.0, Jinv)
     if nc == 0:
@@ -145,7 +148,7 @@ def _run(p, tab, q, v, t0, dt, n_steps, stride, out):
             a0, da0, _ = input_motion(p, t)
             x1 = x2 = a0
             u1 = u2 = da0
-        F1, F2, F3, F4, F5, gap1, gap2, gap4, da0, T3, T4, _T5 = smooth_forces(
+        F1, F2, F3, F4, F5, gap1, gap2, gap4, da0, T3, T4, _T5, r1, r2, r4 = smooth_forces(
             p, tab, t, x1, x2, x3, x4, x5,
             u1 + hdt * c1, u2 + hdt * c2, u3 + hdt * c3, u4 + hdt * c4, u5 + hdt * c5)
         o1, o2, o3, o4, o5 = u1, u2, u3, u4, u5
@@ -168,7 +171,7 @@ def _run(p, tab, q, v, t0, dt, n_steps, stride, out):
             vs[0], vs[1], vs[2], vs[3], vs[4] = w1, w2, w3, w4, w5
             vv[0], vv[1], vv[2], vv[3], vv[4] = u1, u2, u3, u4, u5
             if _coupled_friction(p, dt, da0, gap1, gap2, gap4, window, rigid, vv, J, Jinv, vs,
-                                 contacts):
+                                 contacts, r1, r2, r4):
                 u1, u2, u3, u4, u5 = vv[0], vv[1], vv[2], vv[3], vv[4]
         if stride > 0 and n % stride == 0 and k < out.shape[0]:
             out[k, 0] = t

@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 
-from ked_twin.model.effects import Effect
+from ked_twin.model.effects import SPECS, Effect
 from ked_twin.model.integrate import steady_state
 from ked_twin.model.machine import nominal
 
@@ -89,10 +89,24 @@ def _repeats(m, rpm: float) -> bool:
     return ss.periodic and ss.change < 5e-3
 
 
-def first_param_error(true: Effect, found: dict) -> float:
-    """Relative error of the first parameter; for a phase, the angle error in rad."""
-    k = next(iter(true.parameters))
-    a, b = true.parameters[k], found["parameters"].get(k, math.nan)
-    if k == "phase":
-        return abs((b - a + math.pi) % (2 * math.pi) - math.pi)
-    return abs(b - a) / abs(a)
+def parameters_off(true: Effect, found: dict, rel: float = 0.25, deg: float = 15.0) -> list[str]:
+    """Every parameter of a fitted effect against the truth: integers exactly, angles within
+    deg degrees, the rest within rel (drifts as their change from nominal). [] when all hold."""
+    from ked_twin.analysis.scoring import param_error
+
+    m = nominal()
+    off = []
+    for k, v in true.parameters.items():
+        got = float(found["parameters"].get(k, math.nan))
+        ok, how = param_error(true.name, k, float(v), got, m)
+        if not ok:  # param_error's own tolerances are the shared recordings' (10 %, 10 deg)
+            spec = next(p for p in SPECS[true.name].params if p.name == k)
+            if spec.integer:
+                off.append(f"{k} {how}")
+            elif spec.angle:
+                scale = 1.0 if k.endswith("_deg") else 180.0 / math.pi
+                if abs(((got - v) * scale + 180.0) % 360.0 - 180.0) > deg:
+                    off.append(f"{k} {how}")
+            elif float(how.rstrip(" %")) > 100 * rel:
+                off.append(f"{k} {how}")
+    return off

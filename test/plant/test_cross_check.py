@@ -61,8 +61,6 @@ def random_state(rng, m, rpm, mesh_el=None):
             d[i] = rng.uniform(-0.6, 0.6) * g[i]
         else:
             d[i] = rng.normal(0.0, scale[i])
-    if mesh_el is not None:  # the meshed element in contact (see test_meshing_rate_*)
-        d[mesh_el] = math.copysign(g[mesh_el] + abs(d[mesh_el]) + 2e-3, d[mesh_el])
     a2 = rng.uniform(0.0, 4 * math.pi)
     B, tc, _ = (x[0] for x in plant.cam_law(m, [a2]))
     a1 = a2 + d[2]
@@ -108,8 +106,8 @@ def test_rhs_equals_the_twins(case):
 
 
 def test_meshing_rate_inside_the_backlash():
-    """A reading the twin does not share: the meshing error's rate is part of ddelta inside
-    the backlash too (the traverse friction slides on it); the twin leaves it out there."""
+    """The meshing error's rate is part of ddelta inside the backlash too (the traverse
+    friction slides on it), in the plant and in the twin alike."""
     pm = load()
     eff = [{"name": "belt_meshing", "parameters": {"amplitude": 1e-4, "teeth": 24,
                                                     "element": 4}}]
@@ -121,6 +119,10 @@ def test_meshing_rate_inside_the_backlash():
     de = 1e-4 * 24 * math.cos(24 * b3) * 1e-4
     expect = pm.Mfb4 * (math.tanh(de / V_S) - 0.0) / pm.J4  # ddelta4 = 0 without the rate
     assert with_rate[3] - without[3] == pytest.approx(expect, rel=1e-6)
+    _, p, nodes = twin_effects.apply(nominal(), 200.0, twin_effects.Effect(
+        "belt_meshing", eff[0]["parameters"]))
+    twin = twin_dynamics.rhs_regularized(0.3, y, p, twin_dynamics.cam_coefficients(nodes), V_S)
+    assert twin[5:] == pytest.approx(with_rate, rel=1e-9, abs=1e-9)
 
 
 def test_cam_law_equals_the_twins():
