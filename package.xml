@@ -6,7 +6,7 @@
   <description>Digital twin of the cam and timing-belt rocking mechanism of an automatic packaging
     machine: the 5-DOF kineto-elastodynamic model of Dalpiaz and Rivola, its ROS 2 nodes, and the
     closed loop from a recording to the effect the model lacks.</description>
-  <maintainer email="ked_twin@localhost">ked_twin developers</maintainer>
+  <maintainer email="ked-twin@example.com">ked_twin developers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
@@ -21,7 +21,7 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <exec_depend>rosbags</exec_depend>
+  <exec_depend>python3-rosbags-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>

@@ -27,7 +27,7 @@ setup(
     install_requires=["setuptools"],
     zip_safe=True,
     maintainer="ked_twin developers",
-    maintainer_email="ked_twin@localhost",
+    maintainer_email="ked-twin@example.com",
     description="Digital twin of a cam and timing-belt rocking mechanism (ROS 2 Jazzy).",
     license="Apache-2.0",
     entry_points={"console_scripts": [f"{k} = {v}" for k, v in EXECUTABLES.items()]},

@@ -55,7 +55,7 @@ def test_package_xml_declares_runtime_deps():
     assert root.get("format") == "3"
     deps = {e.text for e in root.iter("exec_depend")}
     assert {"rclpy", "std_msgs", "sensor_msgs", "diagnostic_msgs", "rosgraph_msgs",
-            "python3-numpy", "python3-scipy", "rosbags"} <= deps
+            "python3-numpy", "python3-scipy", "python3-rosbags-pip"} <= deps
     assert root.find("export/build_type").text == "ament_python"
 
 
@@ -66,3 +66,20 @@ def test_venv_bin_has_every_executable(exe):
     assert path.exists(), f"{path} missing: scripts/setup.sh links lib/ked_twin into bin"
     p = subprocess.run([str(path), "--help"], capture_output=True, text=True, timeout=60)
     assert p.returncode == 0 and "usage:" in p.stdout
+
+
+def test_colcon_takes_it_for_a_ros_package():
+    """colcon silently builds a package.xml it cannot parse (an invalid e-mail is enough) as
+    plain Python, and `ros2 run` then cannot find it: parse it as colcon does, warnings fatal."""
+    import warnings
+
+    from catkin_pkg.package import parse_package
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        pkg = parse_package(str(ROOT / "package.xml"))
+    assert pkg.name == "ked_twin"
+    colcon = shutil.which("colcon", path=str(Path(sys.executable).parent))
+    p = subprocess.run([colcon, "list", "--paths", str(ROOT)], capture_output=True, text=True,
+                       timeout=60)
+    assert "(ros.ament_python)" in p.stdout, p.stdout + p.stderr
