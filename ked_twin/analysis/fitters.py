@@ -181,7 +181,9 @@ def _best_of(ev, target, name, cands: list[dict[str, float]], size: str, probe: 
     r = target - ev.nominal
     sized = []
     for c in cands:
-        s = _linear(ev, lambda v, c=c: Effect(name, {**c, size: v}), probe)
+        def make(v: float, c: dict[str, float] = c) -> Effect:
+            return Effect(name, {**c, size: v})
+        s = _linear(ev, make, probe)
         (k,), err = _lsq([s], r)
         sized.append((err, {**c, size: float(np.clip(k, lo, hi))}))
     sized.sort(key=lambda x: x[0])
@@ -259,9 +261,10 @@ def fit_process_load(ev, target):
     t_hi = bounds("process_load")["torque"][1]
     r = target - ev.nominal
     T0, width = 1.0, 5
-    sectors = [_linear(ev, lambda v, a=a: Effect("process_load", {
-        "torque": v, "from_deg": float(a), "to_deg": float(a + width)}), T0)
-        for a in range(0, 360, width)]
+    def sector(a: float) -> Callable[[float], Effect]:
+        return lambda v: Effect("process_load", {"torque": v, "from_deg": a, "to_deg": a + width})
+
+    sectors = [_linear(ev, sector(float(a)), T0) for a in range(0, 360, width)]
     ns = len(sectors)
     cands = []
     for i in range(ns):
@@ -285,8 +288,8 @@ def fit_process_load(ev, target):
     for _ in range(2):
         for edge in ("from_deg", "to_deg"):
             grid = q[edge] + np.arange(-6.0, 6.01, 0.5)
-            q[edge] = float(min(grid, key=lambda v, e=edge: sse(ev, target, "process_load",
-                                                                 {**q, e: float(v)})))
+            costs = [sse(ev, target, "process_load", {**q, edge: float(v)}) for v in grid]
+            q[edge] = float(grid[int(np.argmin(costs))])
         q = coordinate(ev, target, "process_load", q, {
             "torque": (0.0, min(2.5 * q["torque"] + 0.3, t_hi))}, sweeps=1)
     a, b, t = q["from_deg"], q["to_deg"], q["torque"]

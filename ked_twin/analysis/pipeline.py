@@ -121,7 +121,8 @@ def attach_twins(exps: list[Experiment], m: Machine, say: Callable[[str], None])
             phi, u, cost = tacho_offset.estimate(ev.nominal_at, target)
             if best is None or cost < best[0]:
                 best = (cost, ev, phi, u)
-        _, e.ev, phi, u = best
+        assert best is not None  # find_branches always returns at least one
+        _, e.twin, phi, u = best
         e.ev.set_offset(phi)
         e.notes.append(f"{len(branches)} steady response(s) at {e.rpm:.1f} rpm; used "
                        f"'{e.ev.branch.origin}' (closest to the recording)")
@@ -216,7 +217,7 @@ def _explains(exps: list[Experiment], phi: float) -> bool:
     at least halves. A twin far from the recording (a large effect) matches it no better at
     any offset, and the best of them is no measurement of the tachometer."""
     def err(f: float) -> float:
-        return sum(float(np.sum((e.ev.nominal_at(f) - e.fit_mean) ** 2)) for e in exps)
+        return float(sum(np.sum((e.ev.nominal_at(f) - e.fit_mean) ** 2) for e in exps))
     return err(phi) < 0.25 * err(0.0)
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -79,7 +80,7 @@ def read_recording(path: str | Path, accel_topic: str = ACCEL_TOPIC,
             for conn, _, raw in reader.messages(connections=[conns[accel_topic],
                                                              conns[tacho_topic]]):
                 try:
-                    msg = reader.deserialize(raw, conn.msgtype)
+                    msg: Any = reader.deserialize(raw, conn.msgtype)
                 except Exception:  # one malformed message: skipped and said, not fatal
                     malformed += 1
                     continue

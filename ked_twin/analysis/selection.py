@@ -45,9 +45,16 @@ class Experiment:
     select: np.ndarray
     eval: np.ndarray
     spread: float                 # cycle-to-cycle rms about the mean, relative to its rms
-    ev: Evaluator | None = None
+    twin: Evaluator | None = None  # attached by pipeline.attach_twins
     notes: list[str] = field(default_factory=list)
     lowpass: int | None = None    # harmonics kept where the DAQ rate is too low for the modes
+
+    @property
+    def ev(self) -> Evaluator:
+        """The twin this experiment is compared with (on its branch, at its offset)."""
+        if self.twin is None:
+            raise RuntimeError("no twin attached to this experiment yet")
+        return self.twin
 
     @property
     def fit_mean(self) -> np.ndarray:
@@ -257,7 +264,7 @@ def _profile_scan(exps: list[Experiment], model: Effects, cheap: bool = False) -
         return model
     first, second = model
     size = _free(first)[0]
-    best = (pooled(exps, "fit", model, weighted=True)[0], model)
+    best: tuple[float, Effects] = (pooled(exps, "fit", model, weighted=True)[0], model)
     for f in (0.6, 0.75, 0.9, 1.1):
         scaled = Effect(first.name, {**first.parameters, size: first.parameters[size] * f})
         if cheap:

@@ -25,4 +25,4 @@ def _cache_base() -> Path:
 
 
 _base = _cache_base() / "ked_twin"
-numba.config.CACHE_DIR = str(_base / f"numba-{_digest}")
+numba.config.CACHE_DIR = str(_base / f"numba-{_digest}")  # type: ignore[attr-defined]
