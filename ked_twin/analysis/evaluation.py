@@ -218,11 +218,3 @@ class Stack:
 
     def features(self, fn) -> np.ndarray:
         return self._cat([fn(v) for v in self.views])
-
-    def split(self, x: np.ndarray) -> list[np.ndarray]:
-        """A concatenated array back into its experiments' blocks (scaled back)."""
-        out, i = [], 0
-        for v, s in zip(self.views, self.scales, strict=True):
-            out.append(x[i:i + v.nominal.size] * s)
-            i += v.nominal.size
-        return out
