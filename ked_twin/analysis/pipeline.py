@@ -184,13 +184,13 @@ def analyse(recordings: list[tuple[Recording, str]], m: Machine,
     corr = [e for e in sel.effects if e.name in fx.NUISANCE]
     if corr:
         k = sel.effects.index(corr[0])
-        phi += math.radians(corr[0].parameters["deg"])
-        u = math.radians(sel.uncertainty[k]["deg"])
+        d = math.radians(corr[0].parameters["deg"])
+        phi, u = phi + d, math.radians(sel.uncertainty[k]["deg"])
         sel.uncertainty = [x for e, x in zip(sel.effects, sel.uncertainty, strict=True)
                            if e.name not in fx.NUISANCE]
         sel.effects = tuple(e for e in sel.effects if e.name not in fx.NUISANCE)
-        for e in exps:
-            e.ev.set_offset(phi)
+        for e in exps:  # each recording's own tachometer, corrected alike
+            e.ev.set_offset(e.ev.offset + d)
     if abs(math.degrees(phi)) > 1.0:
         notes.insert(0, f"the tachometer fires {math.degrees(phi):.1f} deg of cam angle from "
                         "alpha2 = 0 (a mounting offset): every comparison is made from there")
