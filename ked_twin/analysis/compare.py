@@ -115,12 +115,29 @@ class CycleComparison:
     residual: np.ndarray   # measured - twin
 
 
+def resample(t: np.ndarray, x: np.ndarray, pairs: list[tuple[float, float]],
+             n: int) -> np.ndarray:
+    """Cycles (k, n) on n uniform instants between their pulses: a cubic spline through the
+    samples (linear interpolation would dull the 100-900 Hz ringing by a few percent at a
+    2.5 kHz DAQ, and that reads as an effect). t increasing, s."""
+    from scipy.interpolate import CubicSpline
+
+    frac = np.arange(n) / n
+    out = np.empty((len(pairs), n))
+    for k, (a, b) in enumerate(pairs):
+        # the samples that cover the cycle, and no others: a live cycle holds just these
+        lo = max(int(np.searchsorted(t, a, "right")) - 1, 0)
+        hi = int(np.searchsorted(t, b, "left")) + 1
+        out[k] = CubicSpline(t[lo:hi], x[lo:hi])(a + frac * (b - a))
+    return out
+
+
 def compare_cycle(t: np.ndarray, ddgamma5: np.ndarray, t0: float, t1: float, twin: TwinCycle,
                   n: int = 720) -> CycleComparison:
     """Compare the measured rocker acceleration between pulses t0 and t1 with the twin."""
     Tm = t1 - t0
     frac = np.arange(n) / n
-    meas = np.interp(t0 + frac * Tm, t, ddgamma5)
+    meas = resample(t, ddgamma5, [(t0, t1)], n)[0]
     tw = twin.at(frac * twin.period)
     res = meas - tw
     rms_m = float(np.sqrt(np.mean(meas**2)))

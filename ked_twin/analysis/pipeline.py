@@ -24,7 +24,7 @@ from ..model.machine import Machine
 from ..model.modal import natural_frequencies
 from . import offset as tacho_offset
 from . import screen
-from .compare import complete_cycles
+from .compare import complete_cycles, resample
 from .evaluation import STEPS, Evaluator, grid_size
 from .evaluation import lowpass as _lowpass
 from .recording import Recording
@@ -90,7 +90,7 @@ def experiments_of(rec: Recording, R_a: float, source: str) -> tuple[list[Experi
             notes.append(f"left out a lone cycle at {rpm:.1f} rpm: nothing to fit it with")
             continue
         n = grid_size(rpm, rec.fs)
-        cyc = _resample(rec, seg, n) / R_a
+        cyc = resample(rec.t, rec.a_t, seg, n) / R_a
         fit, sel, ev, why = split(cyc)
         if why:
             notes.append(why)
@@ -197,19 +197,6 @@ def analyse(recordings: list[tuple[Recording, str]], m: Machine,
     a = Analysis(exps, sel, phi, u, notes, candidates)
     a.seconds = time.perf_counter() - t_start
     return a
-
-
-def _resample(rec: Recording, seg: list[tuple[float, float]], n: int) -> np.ndarray:
-    """Cycles (k, n) on n uniform instants between their pulses: a cubic spline through the
-    samples (linear interpolation would dull the 100-900 Hz ringing by a few percent at a
-    2.5 kHz DAQ, and that reads as an effect)."""
-    from scipy.interpolate import CubicSpline
-
-    lo = max(int(np.searchsorted(rec.t, seg[0][0])) - 4, 0)
-    hi = int(np.searchsorted(rec.t, seg[-1][1])) + 4
-    spline = CubicSpline(rec.t[lo:hi], rec.a_t[lo:hi])
-    frac = np.arange(n) / n
-    return np.array([spline(a + frac * (b - a)) for a, b in seg])
 
 
 def _explains(exps: list[Experiment], phi: float) -> bool:

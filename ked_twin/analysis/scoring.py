@@ -23,7 +23,7 @@ def param_error(name: str, pname: str, true: float, found: float, m: Machine) ->
     """(within tolerance, how far off as text) for one parameter of one effect."""
     spec = next(p for p in SPECS[name].params if p.name == pname)
     if spec.integer:
-        return round(found) == round(true), f"{found:g} vs {true:g}"
+        return abs(found - true) < 1e-9, f"{found:g} vs {true:g}"
     if spec.angle:
         scale = 1.0 if pname.endswith("_deg") else 180.0 / math.pi
         d = abs((found - true) * scale + 180.0) % 360.0 - 180.0

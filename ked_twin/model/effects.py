@@ -207,8 +207,11 @@ def apply(m: Machine, rpm: float,
             p[d.UNB_T], p[d.UNB_PH] = e["torque"], e["phase"]
         elif name == "process_load":
             p[d.PL_T] = max(float(e["torque"]), 0.0)
-            p[d.PL_FROM] = math.radians(e["from_deg"] % 360.0)
-            p[d.PL_TO] = math.radians(e["to_deg"] % 360.0)
+            if abs(e["to_deg"] - e["from_deg"]) >= 360.0:  # the whole revolution
+                p[d.PL_FROM], p[d.PL_TO] = 0.0, TWO_PI
+            else:
+                p[d.PL_FROM] = math.radians(e["from_deg"] % 360.0)
+                p[d.PL_TO] = math.radians(e["to_deg"] % 360.0)
         elif name == "cam_profile_error":
             nodes = cam_bump_nodes(nodes, e["height"], e["center_deg"], max(e["width_deg"], 0.5))
         elif name == "belt_meshing":
