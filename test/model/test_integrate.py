@@ -104,9 +104,25 @@ def test_rigid_drive_oscillates_around_the_theoretical_curve(steady):
     assert lowpass_error(steady[rpm]) > 3 * lowpass_error(rigid)
 
 
-@pytest.mark.parametrize("rpm,repeats", [(100.0, False), (220.0, False), (425.0, True)])
-def test_rattling_speeds_of_model_md(rpm, repeats):
-    ss = steady_state(M, rpm)
-    assert ss.periodic == repeats
+# MODEL.md's reference map, every speed: settles at these, rattles at 100, 220, 350 (140 slowly).
+# The twin's answer is the steadiest branch model.branches finds (a machine runs on one of them)
+DISAGREE = {325.0: "borderline: over 8 check cycles (the branch map) no branch repeats (4.8 %), "
+                   "over 6 one does; the reference settles",
+            350.0: "ours repeats (0.2 %); the reference changes by 5 %: the rattling band sits a "
+                   "few rpm higher in ours (and in the independent plant)"}
+MAP = ([(r, True) for r in (120.0, 140.0, 160.0, 175.0, 200.0, 235.0, 250.0, 260.0, 280.0,
+                            300.0, 325.0, 400.0, 425.0)]
+       + [(r, False) for r in (100.0, 220.0, 350.0)])
+
+
+@pytest.mark.parametrize("rpm,repeats", [
+    pytest.param(r, rep, marks=pytest.mark.xfail(strict=r != 325.0, reason=DISAGREE[r]))
+    if r in DISAGREE else (r, rep) for r, rep in MAP])
+def test_model_md_map(rpm, repeats):
+    from ked_twin.analysis.evaluation import STEPS
+    from ked_twin.model.branches import find_branches
+
+    best = find_branches(M, rpm, spp=STEPS)[0]
+    assert best.periodic == repeats, (best.origin, best.change)
     if not repeats:
-        assert ss.change > 0.04
+        assert best.change > 0.04

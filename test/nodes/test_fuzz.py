@@ -27,10 +27,21 @@ def comparator():
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(st.binary(max_size=400))
 def test_comparator_survives_any_bytes(comparator, raw):
+    """Random bytes: each message that does not parse is counted as malformed, exactly once;
+    none raises into the executor."""
+    from ked_twin.nodes import messages as msgs
+
+    bad0 = comparator.bad_messages
     comparator._accel(raw)
     comparator._on_tacho(raw)
     comparator._cut()
-    assert comparator.received_accel >= 1
+    expect_bad = 0
+    for parse in (msgs.ImuCdr.parse, msgs.TimeReferenceCdr.parse):
+        try:
+            parse(raw)
+        except Exception:
+            expect_bad += 1
+    assert comparator.bad_messages - bad0 == expect_bad
 
 
 @settings(max_examples=100, deadline=None)
