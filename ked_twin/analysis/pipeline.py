@@ -112,8 +112,11 @@ def attach_twins(exps: list[Experiment], m: Machine, say: Callable[[str], None])
         branches = find_branches(m0, e.rpm, p, nodes, spp=STEPS)
         n = e.fit.shape[1]
         target = e.fit_mean
+        # a recording that repeats its cycle is not on a branch that does not: such a branch
+        # can still come closest by chance when a large effect keeps every branch far off
+        steady = [b for b in branches if b.change <= max(3 * e.spread, 0.03)] or branches
         best = None
-        for b in branches:
+        for b in steady:
             ev = Evaluator(m, e.rpm, n, branch=b, branches=branches, lowpass=e.lowpass)
             why = screen.not_cam_motion(target, ev.nominal, e.rpm)
             if why:  # before anything is said or fitted: fitting effects to it is fiction
