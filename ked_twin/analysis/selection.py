@@ -32,7 +32,7 @@ NO_REPEAT_SPREAD = 0.03
 MAX_EFFECTS = 3
 ADD_SHARE = 0.5        # share of the error above the floor an added effect must remove
 PAIR_SHARE = 0.2       # a first effect that removes this much is tried in pairs
-LATER_SHARE = 0.35     # an effect added to others must also remove this share of what is left
+LATER_SHARE = 0.5      # an effect added to others must also halve what is left
 
 
 @dataclass
@@ -198,7 +198,7 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
         if gain >= ADD_SHARE * excess and (not chosen or gain >= LATER_SHARE * cur**2):
             chosen, cur = best.model, best.select_nrmse
             reason = f"{best.name} removes {100 * gain / excess:.0f} % of the error above the floor"
-        elif gain >= PAIR_SHARE * excess and len(chosen) + 2 <= MAX_EFFECTS:
+        elif gain >= PAIR_SHARE * excess and not chosen:  # pairs: for the first step only
             pair = _best_pair(exps, fits, say, workers)
             gain2 = cur**2 - pair.select_nrmse**2 if pair else 0.0
             if pair is None or gain2 < ADD_SHARE * excess:
