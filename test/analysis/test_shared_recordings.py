@@ -21,8 +21,9 @@ KEY = json.loads((ROOT / "key.json").read_text())["cases"] if (ROOT / "key.json"
 
 
 # S06 (cam backlash + unbalance at 200 rpm): the twin's cost there is a narrow hole in a rough
-# landscape (impacts; steady states that converge only near the truth); the pair is named, its
-# parameters end 10-15 % off. Open: see the README's table.
+# landscape (impacts; steady states that converge only near the truth), and which pair the search
+# lands on changes with small changes of the search (README's table). A known failure, not run
+# in CI (4 minutes): scripts/shared_recordings.py --only S06 runs it.
 HARD = {"S06"}
 
 
