@@ -41,8 +41,10 @@ class TwinCycle:
         return np.interp(np.mod(tau, self.period), self.tau, self.ddgamma5, period=self.period)
 
 
-def align_to_tacho(rec: np.ndarray, rpm: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Rotate a recorded cycle (rows of integrate.COLS, from t = 0) to start at alpha2 = 0.
+def align_to_tacho(rec: np.ndarray, rpm: float,
+                   offset: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rotate a recorded cycle (rows of integrate.COLS, from t = 0) to start at the tachometer
+    instant, alpha2 = offset (mod 2 pi; offset rad, the pulse's cam angle).
 
     Returns (tau, rows, cam): time from the tachometer instant (s, increasing in [0, T)), the
     rows in that order, and the camshaft angle from the tachometer instant (rad, in [0, 2*pi)).
@@ -50,7 +52,7 @@ def align_to_tacho(rec: np.ndarray, rpm: float) -> tuple[np.ndarray, np.ndarray,
     T = 60.0 / rpm
     t = rec[:, C["t"]] - rec[0, C["t"]]
     a2 = rec[:, C["alpha2"]]
-    target = math.ceil(a2[0] / TWO_PI) * TWO_PI
+    target = math.ceil((a2[0] - offset) / TWO_PI) * TWO_PI + offset
     t_c = float(np.interp(target, a2, t)) if a2[-1] >= target else 0.0
     tau = np.mod(t - t_c, T)
     order = np.argsort(tau)

@@ -20,6 +20,7 @@ from ..model.branches import Branch, find_branches, transient
 from ..model.effects import Effect, Effects
 from ..model.integrate import C, SteadyState, steady_state
 from ..model.machine import Machine
+from .compare import align_to_tacho
 
 TWO_PI = 2.0 * math.pi
 # steps per period of the highest mode for the analysis: twice the live twin's. Against an
@@ -42,22 +43,17 @@ def lowpass(x: np.ndarray, keep: int | None) -> np.ndarray:
     return np.fft.irfft(X, x.shape[-1], axis=-1)
 
 
-def align(rec: np.ndarray, rpm: float, offset: float, n: int) -> tuple[np.ndarray, ...]:
-    """(ddgamma5, gamma5, cam angle from the pulse) of a steady cycle on n instants from the
-    instant alpha2 = offset (mod 2 pi). rec: rows of integrate.COLS over one cycle from t = 0."""
+def align(rec: np.ndarray, rpm: float, offset: float, n: int,
+          col: str = "ddgamma5") -> tuple[np.ndarray, ...]:
+    """(col, gamma5, cam angle) of a steady cycle on n instants from the tachometer instant,
+    alpha2 = offset (mod 2 pi). rec: rows of integrate.COLS over one cycle from t = 0."""
     T = 60.0 / rpm
-    t = rec[:, C["t"]] - rec[0, C["t"]]
-    a2 = rec[:, C["alpha2"]]
-    target = math.ceil((a2[0] - offset) / TWO_PI) * TWO_PI + offset
-    t_c = float(np.interp(target, a2, t)) if a2[-1] >= target else 0.0
-    tau = np.mod(t - t_c, T)
-    order = np.argsort(tau)
-    tau = tau[order]
+    tau, rows, cam = align_to_tacho(rec, rpm, offset)
     grid = np.arange(n) * T / n
-    acc = np.interp(grid, tau, rec[order, C["ddgamma5"]], period=T)
-    g5 = np.interp(grid, tau, rec[order, C["gamma5"]], period=T)
-    cam = np.interp(grid, tau, np.mod(a2[order] - target, TWO_PI) + offset, period=T)
-    return acc, g5, np.mod(cam, TWO_PI)
+    x = np.interp(grid, tau, rows[:, C[col]], period=T)
+    g5 = np.interp(grid, tau, rows[:, C["gamma5"]], period=T)
+    cam = np.interp(grid, tau, cam + offset, period=T)
+    return x, g5, np.mod(cam, TWO_PI)
 
 
 class Evaluator:
@@ -78,6 +74,7 @@ class Evaluator:
         self.x0 = branch.x0
         self.evals = 0
         self._cache: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._columns: dict[tuple, np.ndarray] = {}
         self._rows: dict[tuple, np.ndarray] = {(): branch.steady.cycle}
         self.set_offset(offset)
 
@@ -94,6 +91,7 @@ class Evaluator:
         """Re-align to a tachometer at cam angle `offset` rad (cheap: no model run)."""
         self.offset = offset
         self._cache.clear()
+        self._columns.clear()
         self.nominal, self.gamma5, self.alpha2 = self.predict_all(())
 
     def nominal_at(self, offset: float) -> np.ndarray:
@@ -147,11 +145,14 @@ class Evaluator:
                        self.lowpass)
 
     def column(self, effects: Effects, col: str) -> np.ndarray:
-        """A column of the model's cycle (integrate.COLS) on the grid, with effects added."""
-        rec = self.rows(effects)
-        acc_col = rec.copy()
-        acc_col[:, C["ddgamma5"]] = rec[:, C[col]]
-        return align(acc_col, self.rpm, self.offset, self.n)[0]
+        """A column of the model's cycle (integrate.COLS) on the grid, with effects added;
+        kept, as the fitters' screens ask for the same one many times."""
+        key = (_key(effects), col)
+        hit = self._columns.get(key)
+        if hit is None:
+            hit = self._columns[key] = align(self.rows(effects), self.rpm, self.offset, self.n,
+                                             col)[0]
+        return hit
 
 
 def _better(ss: SteadyState, m: Machine, rpm: float, p, nodes, x0) -> SteadyState:

@@ -103,10 +103,12 @@ def experiments_of(rec: Recording, R_a: float, source: str) -> tuple[list[Experi
     return exps, notes
 
 
-def attach_twins(exps: list[Experiment], m: Machine, say: Callable[[str], None]) -> dict:
-    """Each experiment's evaluator on the branch closest to its cycles; the tachometer offset."""
+def attach_twins(exps: list[Experiment], m: Machine,
+                 say: Callable[[str], None]) -> list[tuple[float, float]]:
+    """Each experiment's evaluator on the branch closest to its cycles; (offset, uncertainty)
+    rad of the tachometer from each."""
     own = fx.from_machine(m)
-    info = {}
+    info = []
     for e in exps:
         m0, p, nodes = fx.apply(m, e.rpm, own)
         branches = find_branches(m0, e.rpm, p, nodes, spp=STEPS)
@@ -129,7 +131,7 @@ def attach_twins(exps: list[Experiment], m: Machine, say: Callable[[str], None])
         e.ev.set_offset(phi)
         e.notes.append(f"{len(branches)} steady response(s) at {e.rpm:.1f} rpm; used "
                        f"'{e.ev.branch.origin}' (closest to the recording)")
-        info[e.rpm] = (len(branches), e.ev.branch, phi, u)
+        info.append((phi, u))
         say(f"{e.rpm:.1f} rpm: {len(branches)} branch(es), using '{e.ev.branch.origin}' "
             f"(periodic {e.ev.branch.periodic}, change {e.ev.branch.change:.4f}); tacho offset "
             f"{math.degrees(phi):.2f} +- {math.degrees(u):.2f} deg")
@@ -169,8 +171,8 @@ def analyse(recordings: list[tuple[Recording, str]], m: Machine,
                              "checked against MODEL.md")
         info = attach_twins(ex, m, say)
         # one tachometer per recording: one offset, the experiments' estimates weighted
-        phis = np.array([v[2] for v in info.values()])
-        us = np.array([max(v[3], 1e-6) for v in info.values()])
+        phis = np.array([v[0] for v in info])
+        us = np.array([max(v[1], 1e-6) for v in info])
         w = 1 / us**2
         phi = float(np.angle(np.sum(w * np.exp(1j * phis))))
         u = float(1 / math.sqrt(np.sum(w)))

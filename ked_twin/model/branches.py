@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import dynamics as d
 from .integrate import (
     STEPS_PER_PERIOD,
     C,
@@ -78,6 +79,13 @@ def transient(m: Machine, rpm: float, x: np.ndarray | None = None, seconds: floa
     return x
 
 
+def _at_speed(p: np.ndarray, rpm: float) -> np.ndarray:
+    """Packed parameters at another speed: only the drive's speed changes."""
+    q = p.copy()
+    q[d.OMEGA] = d.rpm_to_omega(rpm)
+    return q
+
+
 def _starts(m: Machine, rpm: float, p, tab, seed: int, neighbours: tuple[float, ...], spp):
     """(origin, start state or None for shooting from rest) in the order they are tried."""
     yield "shooting from the rigid state", None
@@ -92,8 +100,10 @@ def _starts(m: Machine, rpm: float, p, tab, seed: int, neighbours: tuple[float, 
     x[6] *= 1.25  # the camshaft swinging hard: the wild side of a multistable speed
     yield "high amplitude", transient(m, rpm, x, 20.0, p, tab, spp)
     for r in neighbours:
-        if r > 0:
-            x = steady_state(m, r, x0=transient(m, r, seconds=30.0, spp=spp),
+        if r > 0:  # the same machine, effects and all, at the neighbouring speed
+            pr = None if p is None else _at_speed(p, r)
+            x = steady_state(m, r, p=pr, tab=tab,
+                             x0=transient(m, r, seconds=30.0, p=pr, tab=tab, spp=spp),
                              steps_per_period=spp).x0
             yield f"continued from {r:g} rpm", transient(m, rpm, x, 10.0, p, tab, spp)
 

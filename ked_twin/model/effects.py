@@ -160,8 +160,6 @@ def machine_with_effects(m: Machine, effects: Effect | Effects | None) -> Machin
     return drifted.with_(extra={**extra, "effects": [e.to_dict() for e in effs]})
 
 
-machine_with_effect = machine_with_effects
-
 
 def cam_bump_nodes(nodes: np.ndarray, height: float, center_deg: float,
                    width_deg: float) -> np.ndarray:
