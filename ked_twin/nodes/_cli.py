@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import signal
 import sys
 from collections.abc import Callable, Iterable
 
@@ -13,6 +14,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
 from ..model.machine import ConfigError, Machine, load_machine
@@ -20,39 +22,73 @@ from ..model.machine import ConfigError, Machine, load_machine
 SPIN_WAIT_S = 0.25  # s, the longest a node waits before it rechecks for shutdown
 
 
+class _Stop:
+    """SIGINT and SIGTERM, however many arrive: the first asks the spin loop to stop, the rest
+    are noted and ignored. A terminal's Ctrl-C under `ros2 launch` sends SIGINT twice (the
+    terminal's to the process group, launch's forwarded one); rclpy's own handler turns the
+    second into a KeyboardInterrupt inside destroy_node(), a traceback and exit -2."""
+
+    def __init__(self) -> None:
+        self.signals = 0
+        self.executor = None
+
+    def __call__(self, _signum: int, _frame: object) -> None:
+        self.signals += 1
+        if self.executor is not None:
+            self.executor.wake()  # out of the wait at once, not at the next SPIN_WAIT_S
+
+    def install(self) -> None:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, self)
+
+
 def run_node(make: Callable[[argparse.Namespace], Node], parser: argparse.ArgumentParser,
              args: list[str] | None = None) -> int:
-    """Parse the non-ROS arguments, then spin the node make() returns until shutdown."""
+    """Parse the non-ROS arguments, then spin the node make() returns until SIGINT/SIGTERM.
+
+    Exit status 0 on any number of signals (no traceback), 2 for a bad start-up value, or the
+    node's `exit_code`.
+    """
     argv = sys.argv if args is None else args
     ns = parser.parse_args(remove_ros_args(argv)[1:])
-    rclpy.init(args=argv)
+    stop = _Stop()
+    stop.install()
+    # our handlers, not rclpy's: those re-raise SIGINT as KeyboardInterrupt wherever the main
+    # thread happens to be (a second Ctrl-C in the middle of destroy_node)
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     code = 0
     try:
         node = make(ns)
         executor = rclpy.get_global_executor()
         executor.add_node(node)
-        while executor.context.ok():
-            # rclpy.spin waits without a timeout: when the signal's shutdown misses the wake-up,
-            # a node without timers (ked_params) never sees it. A bounded wait rechecks.
+        stop.executor = executor
+        while executor.context.ok() and not stop.signals:
+            # a bounded wait: a node without timers (ked_params) still rechecks for a stop
             executor.spin_once(timeout_sec=SPIN_WAIT_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except SystemExit as e:
-        code = int(e.code or 0)
+        code = int(e.code or 0) if not isinstance(e.code, str) else 2
+        if isinstance(e.code, str):
+            print(e.code, file=sys.stderr)
     except ParameterException as e:  # a start-up value the descriptors refuse: say it, exit 2
         print(f"{parser.prog}: {str(e).splitlines()[0]}", file=sys.stderr)
         code = 2
     except Exception:
-        if rclpy.ok():
+        if rclpy.ok() and not stop.signals:
             raise
-        # SIGTERM/SIGINT shut the context down while a callback was publishing: that callback's
-        # error is the shutdown's, not a failure
+        # the context went down while a callback was publishing: that callback's error is the
+        # shutdown's, not a failure
     finally:
+        stop.executor = None
         if node is not None:
-            code = getattr(node, "exit_code", code)
+            code = getattr(node, "exit_code", code) or code
             node.destroy_node()
         rclpy.try_shutdown()
+        # a late signal must not kill the interpreter while it exits (it would restore SIG_DFL)
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, signal.SIG_IGN)
     return code
 
 
