@@ -42,6 +42,16 @@ def _interface_packages() -> set[str]:
     return found
 
 
+GLOBAL_TOPICS = frozenset({"/clock", "/diagnostics", "/parameter_events", "/rosout", "/tf",
+                           "/tf_static"})
+
+
+def relative(topic: str) -> str:
+    """A recorded topic as the player publishes it: in its own namespace (`/rocker/accel` goes to
+    /line2/m7/rocker/accel under `-r __ns:=/line2/m7`), except the topics ROS keeps global."""
+    return topic if topic in GLOBAL_TOPICS else topic.lstrip("/")
+
+
 def message_class(msgtype: str):
     """'sensor_msgs/msg/Imu' -> the rclpy message class.
 
@@ -93,7 +103,7 @@ class PlayerNode(Node):
         reader.close()
         qos = QoSProfile(depth=1000)
         self.pubs = {c.id: self.create_publisher(message_class(c.msgtype),
-                                                 self.remap.get(c.topic, c.topic), qos)
+                                                 relative(self.remap.get(c.topic, c.topic)), qos)
                      for c in conns}
         self.clock_pub = self.create_publisher(Clock, "/clock", 10) if clock else None
         self.published = 0

@@ -93,15 +93,15 @@ class ComparatorNode(Node):
         self.results: deque = deque(maxlen=100)  # the latest comparisons (17 kB each), bounded
         self.cycles_compared = 0
         qos = msgs.sensor_qos()
-        self._accel_sub = self.create_subscription(Imu, "/rocker/accel", self._on_accel, qos,
+        self._accel_sub = self.create_subscription(Imu, "rocker/accel", self._on_accel, qos,
                                                    raw=True)
-        self.create_subscription(TimeReference, "/camshaft/tacho", self._on_tacho, qos, raw=True)
-        self.pub_err = self.create_publisher(Float64MultiArray, "/comparator/cycle_error", 10)
-        self.pub_res = self.create_publisher(Float64MultiArray, "/comparator/residual", 10)
+        self.create_subscription(TimeReference, "camshaft/tacho", self._on_tacho, qos, raw=True)
+        self.pub_err = self.create_publisher(Float64MultiArray, "comparator/cycle_error", 10)
+        self.pub_res = self.create_publisher(Float64MultiArray, "comparator/residual", 10)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.pub_report = self.create_publisher(String, "/comparator/close_loop", latched)
-        self.pub_machine = self.create_publisher(String, "/comparator/augmented_machine", latched)
+        self.pub_report = self.create_publisher(String, "comparator/close_loop", latched)
+        self.pub_machine = self.create_publisher(String, "comparator/augmented_machine", latched)
         self.window: deque = deque(maxlen=int(g("window_cycles").value))
         self._analysing = threading.Lock()
         self.last_report: dict | None = None
@@ -213,8 +213,9 @@ class ComparatorNode(Node):
         values.update(sorted(faults.items()))
         values.update({f"last {self.health.recent_s:.0f} s: {k}": v
                        for k, v in sorted(h.recent.items())})
-        self.pub_diag.publish(msgs.diagnostic("ked_comparator/input", LEVEL[h.level], h.message,
-                                              values, self.get_clock().now().to_msg()))
+        self.pub_diag.publish(msgs.diagnostic(msgs.status_name(self, "input"), LEVEL[h.level],
+                                              h.message, values,
+                                              self.get_clock().now().to_msg()))
         last_level, last_t = self._logged
         if h.level != last_level or (h.level != health.OK and now - last_t >= LOG_EVERY_S):
             log = self.get_logger()
@@ -239,7 +240,7 @@ class ComparatorNode(Node):
         threading.Thread(target=self._close_loop, args=(cycles,), daemon=True).start()
         resp.success = True
         resp.message = (f"analysing the last {len(cycles)} cycles; the report follows on "
-                        f"/comparator/close_loop")
+                        f"comparator/close_loop")
         return resp
 
     def _close_loop(self, cycles) -> None:
@@ -266,7 +267,7 @@ class ComparatorNode(Node):
                     f.write(text)
             eff = report["effect"]
             self.pub_diag.publish(msgs.diagnostic(
-                "ked_comparator/close_loop", DiagnosticStatus.OK if eff is None
+                msgs.status_name(self, "close_loop"), DiagnosticStatus.OK if eff is None
                 else DiagnosticStatus.WARN,
                 f"effect: {eff['name'] if eff else 'none'}", {
                     "nrmse_before": report["error_before"]["nrmse"],
@@ -326,7 +327,7 @@ class ComparatorNode(Node):
             level, text = DiagnosticStatus.WARN, "twin and machine drift apart"
         else:
             level, text = DiagnosticStatus.OK, "twin follows the machine"
-        self.pub_diag.publish(msgs.diagnostic("ked_comparator", level, text, {
+        self.pub_diag.publish(msgs.diagnostic(msgs.status_name(self), level, text, {
             "nrmse": c.nrmse, "rms_error_rad_s2": c.rms_error, "peak_error_rad_s2": c.peak_error,
             "camshaft_speed_rpm": c.rpm, "cycles_compared": self.cycles_compared,
             "accel_received": self.received_accel, "tacho_received": self.received_tacho,

@@ -86,6 +86,14 @@ def read_labelled_array(m: Float64MultiArray) -> dict[str, np.ndarray]:
     return {k: data[i * n:(i + 1) * n] for i, k in enumerate(names)}
 
 
+def status_name(node, task: str = "") -> str:
+    """A diagnostic status name: the node's fully-qualified name without the leading slash,
+    then the task (`ked_comparator/input`; `line2/m7/ked_comparator/input` under a namespace),
+    so that two twins' nodes never share a status name on the global /diagnostics."""
+    base = node.get_fully_qualified_name().lstrip("/")
+    return f"{base}/{task}" if task else base
+
+
 def diagnostic(node_name: str, level: bytes, message: str, values: dict[str, object],
                stamp: Time) -> DiagnosticArray:
     """A one-status DiagnosticArray (level: DiagnosticStatus.OK / WARN / ERROR, a bytes)."""

@@ -12,11 +12,11 @@ from ._cli import parser_for, run_node
 from .bag_player import message_class
 from .messages import sensor_qos
 
-DEFAULT_TOPICS = {
-    "/twin/rocker/accel": "sensor_msgs/msg/Imu",
-    "/twin/joint_states": "sensor_msgs/msg/JointState",
-    "/twin/camshaft/tacho": "sensor_msgs/msg/TimeReference",
-    "/twin/cycle": "std_msgs/msg/Float64MultiArray",
+DEFAULT_TOPICS = {  # relative: the twin's in the recorder's namespace
+    "twin/rocker/accel": "sensor_msgs/msg/Imu",
+    "twin/joint_states": "sensor_msgs/msg/JointState",
+    "twin/camshaft/tacho": "sensor_msgs/msg/TimeReference",
+    "twin/cycle": "std_msgs/msg/Float64MultiArray",
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
 }
 
@@ -36,7 +36,7 @@ class RecorderNode(Node):
         self.writer.open()
         self.count = 0
         for topic, typ in topics.items():
-            conn = self.writer.add_connection(topic, typ, typestore=ts)
+            conn = self.writer.add_connection(self.resolve_topic_name(topic), typ, typestore=ts)
             # best effort matches reliable and best-effort publishers alike (the twin's
             # accelerometer is best effort, as a real sensor's is)
             self.create_subscription(message_class(typ), topic,

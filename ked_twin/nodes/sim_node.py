@@ -41,8 +41,9 @@ class SimNode(Node):
         P("lead_s", 0.1, startup("s computed ahead of the clock", 0.0, 5.0))
         P("publish_period_s", 0.0005, startup("s between publish ticks", 1e-4, 0.1))
         P("speed_ramp_rpm_per_s", 200.0, startup("rpm/s, the drive's ramp", 1.0, 1e5))
-        P("params_node", "/ked_params", ParameterDescriptor(
-            description="owner of the runtime parameters", read_only=True))
+        P("params_node", "ked_params", ParameterDescriptor(
+            description="owner of the runtime parameters (relative: in this node's namespace)",
+            read_only=True))
         P("camshaft_speed_rpm", 160.0, ParameterDescriptor(
             description="rpm at start, until params_node answers", read_only=True))
         g = self.get_parameter
@@ -51,15 +52,16 @@ class SimNode(Node):
         self.n_cycle = int(g("points_per_cycle").value)
         self.chunk = float(g("chunk_s").value)
         self.lead = float(g("lead_s").value)
-        self.params_node = g("params_node").value
+        # fully qualified, as /parameter_events names it: /line2/m7/ked_params under __ns
+        self.params_node = self.resolve_service_name(str(g("params_node").value))
         rpm0 = float(g("camshaft_speed_rpm").value)
         self.runner = Runner(self.machine, rpm0, float(g("speed_ramp_rpm_per_s").value))
         self.R_a = self.machine.R_a
 
-        self.pub_accel = self.create_publisher(Imu, "/twin/rocker/accel", msgs.sensor_qos(100))
-        self.pub_joints = self.create_publisher(JointState, "/twin/joint_states", 100)
-        self.pub_tacho = self.create_publisher(TimeReference, "/twin/camshaft/tacho", 10)
-        self.pub_cycle = self.create_publisher(Float64MultiArray, "/twin/cycle", 10)
+        self.pub_accel = self.create_publisher(Imu, "twin/rocker/accel", msgs.sensor_qos(100))
+        self.pub_joints = self.create_publisher(JointState, "twin/joint_states", 100)
+        self.pub_tacho = self.create_publisher(TimeReference, "twin/camshaft/tacho", 10)
+        self.pub_cycle = self.create_publisher(Float64MultiArray, "twin/cycle", 10)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
 
         self.t0_clock: float | None = None   # clock time (s) of model time 0
@@ -171,7 +173,7 @@ class SimNode(Node):
         lag = float(late.max())
         level = DiagnosticStatus.OK if rtf > 2.0 and lag < 0.05 else DiagnosticStatus.WARN
         text = "running" if level == DiagnosticStatus.OK else "falling behind"
-        self.pub_diag.publish(msgs.diagnostic("ked_sim", level, text, {
+        self.pub_diag.publish(msgs.diagnostic(msgs.status_name(self), level, text, {
             "compute_real_time_factor": rtf, "publish_lag_max_ms": 1e3 * lag,
             "publish_lag_mean_ms": 1e3 * float(late.mean()), "model_time_s": rel,
             "camshaft_speed_rpm": self.runner.rpm,
