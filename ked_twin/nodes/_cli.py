@@ -9,7 +9,12 @@ import sys
 from collections.abc import Callable, Iterable
 
 import rclpy
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -72,7 +77,7 @@ def run_node(make: Callable[[argparse.Namespace], Node], parser: argparse.Argume
         code = int(e.code or 0) if not isinstance(e.code, str) else 2
         if isinstance(e.code, str):
             print(e.code, file=sys.stderr)
-    except ParameterException as e:  # a start-up value the descriptors refuse: say it, exit 2
+    except (ParameterException, StartupError) as e:  # a bad start-up value: one line, exit 2
         print(f"{parser.prog}: {str(e).splitlines()[0]}", file=sys.stderr)
         code = 2
     except Exception:
@@ -90,6 +95,68 @@ def run_node(make: Callable[[argparse.Namespace], Node], parser: argparse.Argume
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, signal.SIG_IGN)
     return code
+
+
+class StartupError(Exception):
+    """A start-up value (-p, --params-file) that cannot be taken: one line, exit status 2."""
+
+
+def declare(node: Node, name: str, default: object, descriptor: ParameterDescriptor,
+            check: Callable[[str, object], str | None] | None = None) -> Parameter:
+    """Declare a parameter as the runtime set takes values: an integer given for a double
+    (`-p camshaft_speed_rpm:=300`, a params file) is that double, and a start-up value out of
+    the descriptor's range or refused by check(name, value) (a reason, or None) is a
+    StartupError naming the parameter and the range."""
+    overrides = node._parameter_overrides  # rclpy keeps -p and --params-file values here
+    given = overrides.get(name)
+    if given is not None:
+        v = given.value
+        if isinstance(default, float) and given.type_ == Parameter.Type.INTEGER:
+            v = float(v)
+            overrides[name] = Parameter(name, Parameter.Type.DOUBLE, v)
+        why = check(name, v) if check is not None else None
+        if why is None and descriptor.floating_point_range and isinstance(default, float):
+            r = descriptor.floating_point_range[0]
+            why = why_not_in(name, v, r.from_value, r.to_value, "")
+        if why is None and descriptor.integer_range and isinstance(default, int) \
+                and isinstance(v, int):
+            r = descriptor.integer_range[0]
+            why = why_not_in(name, v, r.from_value, r.to_value, "")
+        if why:
+            raise StartupError(f"{why} (start-up value)")
+    return node.declare_parameter(name, default, descriptor)
+
+
+def set_own(node: Node, name: str, value: object) -> None:
+    """Set a parameter whose value the node itself owns: a read-only one that reports what
+    the node runs (model.J2 after flywheel_inertia), or a mirror that refuses outside sets
+    (the on-set callback sees `node.setting_own` True)."""
+    node.setting_own = True  # type: ignore[attr-defined]
+    try:
+        r = node._set_parameters_atomically_common(
+            [Parameter(name, value=value)], descriptors={name: node.describe_parameter(name)})
+    finally:
+        node.setting_own = False  # type: ignore[attr-defined]
+    if not r.successful:
+        raise RuntimeError(f"{name}: {r.reason}")
+
+
+def owned_by(node: Node, owner: str,
+             names: Iterable[str]) -> Callable[[list[Parameter]], SetParametersResult]:
+    """An on-set callback for node: outside sets of names are refused with the node that owns
+    them (`ros2 param set /ked_sim camshaft_speed_rpm 400` says to set it on /ked_params)."""
+    mine = frozenset(names)
+
+    def refuse(params: list[Parameter]) -> SetParametersResult:
+        if getattr(node, "setting_own", False):
+            return SetParametersResult(successful=True)
+        for p in params:
+            if p.name in mine:
+                return SetParametersResult(successful=False, reason=(
+                    f"{p.name} is owned by {owner}; this node only shows the value it runs: "
+                    f"ros2 param set {owner} {p.name} {p.value}"))
+        return SetParametersResult(successful=True)
+    return refuse
 
 
 def parser_for(prog: str, description: str) -> argparse.ArgumentParser:
@@ -140,9 +207,10 @@ def why_not_in(name: str, value: object, lo: float, hi: float, unit: str,
                lo_open: bool = False) -> str | None:
     """Why value is no number in [lo, hi] (or (lo, hi]), or None when it is one."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        return f"{name} must be a number ({unit}), got {type(value).__name__}"
+        return f"{name} must be a number{f' ({unit})' if unit else ''}, got {type(value).__name__}"
     if not math.isfinite(value):
         return f"{name} must be finite, got {value}"
     if not (lo < value if lo_open else lo <= value) or not value <= hi:
-        return f"{name} must be in {'(' if lo_open else '['}{lo:g}, {hi:g}] {unit}, got {value}"
+        unit = f" {unit}" if unit else ""
+        return f"{name} must be in {'(' if lo_open else '['}{lo:g}, {hi:g}]{unit}, got {value}"
     return None

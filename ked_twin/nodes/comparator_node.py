@@ -43,6 +43,7 @@ from ..analysis.recording import ABSURD_ACCEL, RecordingError, make_recording
 from ..analysis.stream import EXPECTED, CycleStream
 from . import messages as msgs
 from ._cli import (
+    declare,
     integers_as_doubles,
     machine_parameter,
     parser_for,
@@ -62,7 +63,8 @@ LOG_EVERY_S = 10.0  # an input problem that lasts is logged again this often
 class ComparatorNode(Node):
     def __init__(self, **node_kwargs) -> None:
         super().__init__("ked_comparator", **node_kwargs)
-        P = self.declare_parameter
+        def P(name, default, desc):  # integers taken for doubles, ranges checked
+            return declare(self, name, default, desc)
         self.add_pre_set_parameters_callback(integers_as_doubles(THRESHOLDS))
         self.add_on_set_parameters_callback(self._check_params)
         P("points_per_cycle", 720, startup("comparison grid per cycle", 16, 100000))

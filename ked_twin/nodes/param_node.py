@@ -3,7 +3,8 @@
 `ros2 param set /ked_params camshaft_speed_rpm 400` sends an integer: a pre-set callback turns
 it into the double the parameter is. Ranges live in ParameterDescriptors, so the middleware
 refuses what is out of range with a reason; NaN, inf and the open lower bound are checked here.
-The machine's model parameters are published read-only, for dashboards.
+The machine's model parameters are published read-only as model.*, for dashboards: always
+the machine in use (model.J2 follows flywheel_inertia), never set apart from it.
 """
 
 from __future__ import annotations
@@ -19,7 +20,15 @@ from rcl_interfaces.msg import (
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from ._cli import integers_as_doubles, machine_parameter, parser_for, run_node, why_not_in
+from ._cli import (
+    declare,
+    integers_as_doubles,
+    machine_parameter,
+    parser_for,
+    run_node,
+    set_own,
+    why_not_in,
+)
 
 RUNTIME = {
     # name: (default, lower bound (open), upper bound (closed), unit)
@@ -50,17 +59,29 @@ def check_runtime(name: str, value: object) -> str | None:
 class ParamNode(Node):
     def __init__(self, **node_kwargs) -> None:
         super().__init__("ked_params", **node_kwargs)
+        self.setting_own = False
         m = machine_parameter(self)
         self.add_pre_set_parameters_callback(integers_as_doubles(RUNTIME))
         self.add_on_set_parameters_callback(self._validate)
         for name, (default, *_rest) in RUNTIME.items():
             if name == "flywheel_inertia":
                 default = m.J2
-            self.declare_parameter(name, default, runtime_descriptor(name))
+            declare(self, name, default, runtime_descriptor(name), check_runtime)
+        # model.*: the machine in use, never a value of its own. A params file or -p cannot set
+        # them (ignored, said once); model.J2 is flywheel_inertia, changed with it.
+        given = sorted(n for n in self._parameter_overrides if n.startswith("model."))
+        if given:
+            self.get_logger().warning(
+                f"ignored {', '.join(given)}: model.* shows the machine in use (machine_config); "
+                f"J2 is set through flywheel_inertia")
+        J2 = self.get_parameter("flywheel_inertia").value
         for f in MODEL_FIELDS:
-            self.declare_parameter(f"model.{f}", float(getattr(m, f)),
-                                   ParameterDescriptor(read_only=True,
-                                                       description="the machine's, read-only"))
+            v = J2 if f == "J2" else float(getattr(m, f))
+            self.declare_parameter(f"model.{f}", v, ParameterDescriptor(
+                read_only=True, description=("the machine's J2 in use: follows flywheel_inertia"
+                                             if f == "J2" else "the machine's (machine_config)")),
+                ignore_override=True)
+        self.add_post_set_parameters_callback(self._follow)
 
     def _validate(self, params: list[Parameter]) -> SetParametersResult:
         for p in params:
@@ -68,6 +89,12 @@ class ParamNode(Node):
             if why:
                 return SetParametersResult(successful=False, reason=why)
         return SetParametersResult(successful=True)
+
+    def _follow(self, params: list[Parameter]) -> None:
+        """model.J2 takes every flywheel_inertia that was set (never apart from it)."""
+        for p in params:
+            if p.name == "flywheel_inertia" and self.has_parameter("model.J2"):
+                set_own(self, "model.J2", float(p.value))
 
 
 def main(args: list[str] | None = None) -> None:

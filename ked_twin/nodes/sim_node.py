@@ -14,7 +14,7 @@ from collections import deque
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rcl_interfaces.msg import ParameterDescriptor, ParameterEvent
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterEvent
 from rcl_interfaces.srv import GetParameters
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
@@ -25,37 +25,57 @@ from ..model import dynamics as d
 from ..model.integrate import C
 from ..model.runner import Runner
 from . import messages as msgs
-from ._cli import machine_parameter, parser_for, run_node, startup
+from ._cli import (
+    declare,
+    machine_parameter,
+    owned_by,
+    parser_for,
+    run_node,
+    set_own,
+    startup,
+)
 from .param_node import RUNTIME, check_runtime
 
 SAMPLE_COLS = ("ddgamma5", "alpha2", "dalpha2", "gamma5", "dgamma5")
+PUBLISH_PERIOD_S = 0.0005  # s between wake-ups
 
 
 class SimNode(Node):
     def __init__(self, **node_kwargs) -> None:
         super().__init__("ked_sim", **node_kwargs)
-        P = self.declare_parameter
+        self.setting_own = False
+
+        def P(name, default, desc):  # integers taken for doubles, ranges checked
+            return declare(self, name, default, desc)
         P("sample_rate_hz", 2000.0, startup("Hz, published samples", 1.0, 50000.0))
         P("points_per_cycle", 720, startup("cam-angle grid of /twin/cycle", 16, 100000))
         P("chunk_s", 0.05, startup("s of model computed at a time", 0.001, 1.0))
         P("lead_s", 0.1, startup("s computed ahead of the clock", 0.0, 5.0))
-        P("publish_period_s", 0.0005, startup("s between publish ticks", 1e-4, 0.1))
+        P("publish_period_s", PUBLISH_PERIOD_S, startup(
+            "s between wake-ups; the samples due by then go out together, stamps unchanged",
+            1e-4, 0.1))
         P("speed_ramp_rpm_per_s", 200.0, startup("rpm/s, the drive's ramp", 1.0, 1e5))
         P("params_node", "ked_params", ParameterDescriptor(
             description="owner of the runtime parameters (relative: in this node's namespace)",
             read_only=True))
-        P("camshaft_speed_rpm", 160.0, ParameterDescriptor(
-            description="rpm at start, until params_node answers", read_only=True))
         g = self.get_parameter
         self.machine = machine_parameter(self)
+        # fully qualified, as /parameter_events names it: /line2/m7/ked_params under __ns
+        self.params_node = self.resolve_service_name(str(g("params_node").value))
+        # the runtime parameters as this twin runs them: set on params_node, shown here (a
+        # start-up value is where the twin starts until params_node answers)
+        self._mirror("camshaft_speed_rpm", 160.0)
         self.fs = float(g("sample_rate_hz").value)
         self.n_cycle = int(g("points_per_cycle").value)
         self.chunk = float(g("chunk_s").value)
         self.lead = float(g("lead_s").value)
-        # fully qualified, as /parameter_events names it: /line2/m7/ked_params under __ns
-        self.params_node = self.resolve_service_name(str(g("params_node").value))
         rpm0 = float(g("camshaft_speed_rpm").value)
         self.runner = Runner(self.machine, rpm0, float(g("speed_ramp_rpm_per_s").value))
+        J2 = float(self.runner.sim.p[d.J2])  # the machine's, with any effect its file carries
+        self._mirror("flywheel_inertia", J2)
+        if g("flywheel_inertia").value != J2:
+            self.runner.set_J2(float(g("flywheel_inertia").value))
+        self.add_on_set_parameters_callback(owned_by(self, self.params_node, RUNTIME))
         self.R_a = self.machine.R_a
 
         self.pub_accel = self.create_publisher(Imu, "twin/rocker/accel", msgs.sensor_qos(100))
@@ -81,6 +101,16 @@ class SimNode(Node):
         self.create_timer(0.2, self._fetch_params)
 
     # --- runtime parameters, owned by ked_params -------------------------------------------
+    def _mirror(self, name: str, default: float) -> None:
+        """Declare runtime parameter name as this twin runs it: set on params_node, shown here
+        (a start-up value is where the twin starts until params_node answers)."""
+        _d, lo, hi, unit = RUNTIME[name]
+        declare(self, name, default, ParameterDescriptor(
+            description=f"{unit}: what this twin runs (towards); owned by {self.params_node}",
+            additional_constraints=f"set it on {self.params_node}; refused here",
+            floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]),
+            check_runtime)
+
     def _fetch_params(self) -> None:
         if self._fetched or not self._get_client.service_is_ready():
             return
@@ -108,7 +138,9 @@ class SimNode(Node):
                 self.runner.set_speed(float(value))
             else:
                 self.runner.set_J2(float(value))
-            self.get_logger().info(f"{name} -> {float(value):g}")
+            if self.get_parameter(name).value != float(value):
+                set_own(self, name, float(value))
+                self.get_logger().info(f"{name} -> {float(value):g}")
 
     # --- the real-time loop ----------------------------------------------------------------
     def _now(self) -> float:

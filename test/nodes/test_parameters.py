@@ -25,7 +25,8 @@ pytestmark = pytest.mark.ros
 NODES = {"ked_params": ParamNode, "ked_comparator": ComparatorNode, "ked_sim": SimNode}
 RUNTIME = {"ked_params": {"camshaft_speed_rpm", "flywheel_inertia"},
            "ked_comparator": {"warn_nrmse", "error_nrmse", "augmented_config_path"},
-           "ked_sim": set()}
+           "ked_sim": {"camshaft_speed_rpm", "flywheel_inertia"}}
+OWNED_ELSEWHERE = {"ked_sim": {"camshaft_speed_rpm", "flywheel_inertia"}}  # by /ked_params
 ROS_OWN = {"use_sim_time", "start_type_description_service"}  # rclpy's, not ours
 
 
@@ -73,14 +74,18 @@ def test_every_parameter_refuses_bad_values_with_a_reason(node_name, tmp_path):
             ours = {d.name: d for d in descs if d.name not in ROS_OWN}
             runtime = {n for n, d in ours.items() if not d.read_only}
             assert runtime == RUNTIME[node_name]
+            elsewhere = OWNED_ELSEWHERE.get(node_name, set())
             for name, d in ours.items():
                 before = ctl.get(name)
                 tries = bad_values(d) if not d.read_only else [before]
-                for v in tries:
+                good = [before, float(before) * 1.1] if name in elsewhere else []
+                for v in tries + good:  # good ones too where it is shown here, set on its owner
                     r = ctl.set(name, v)
                     assert not r.successful and r.reason, (name, v)
                     assert ctl.get(name) == before, (name, v)
-                if d.read_only:
+                    if v in good:
+                        assert "owned by /ked_params" in r.reason, r.reason
+                if d.read_only or name in elsewhere:
                     continue
                 if d.type == ParameterType.PARAMETER_DOUBLE:  # an integer, as the CLI sends
                     rng = d.floating_point_range[0]
@@ -120,3 +125,82 @@ def test_sim_ignores_a_stray_bad_parameter_event():
                      "the good value after the bad ones")
             assert rpm0 != sim.runner.target_omega
             assert float(sim.runner.sim.p[1]) == j0
+
+
+def test_sim_shows_what_it_runs_and_names_the_owner():
+    """/ked_sim camshaft_speed_rpm and flywheel_inertia follow what the twin runs (set on
+    /ked_params); set on /ked_sim they are refused with the owner's name; /ked_params model.J2
+    never disagrees with flywheel_inertia, and model.* cannot be set."""
+    with ros_context():
+        params, sim = ParamNode(), SimNode()
+        on_params, on_sim = Ctl("ked_params"), Ctl("ked_sim")
+        with spinning(params, sim, on_params, on_sim):
+            wait_for(lambda: sim._fetched, 10, "the sim to reach ked_params")
+            assert on_sim.get("camshaft_speed_rpm") == 160.0
+            assert on_params.set("camshaft_speed_rpm", 400).successful
+            assert on_params.set("flywheel_inertia", 0.2).successful
+            wait_for(lambda: on_sim.get("camshaft_speed_rpm") == 400.0, 10, "the sim's 400 rpm")
+            wait_for(lambda: on_sim.get("flywheel_inertia") == 0.2, 10, "the sim's J2")
+            assert sim.runner.target_omega == pytest.approx(400.0 * math.pi / 30)
+            assert float(sim.runner.sim.p[1]) == 0.2
+            assert on_params.get("model.J2") == 0.2 == on_params.get("flywheel_inertia")
+            r = on_sim.set("camshaft_speed_rpm", 300.0)
+            assert not r.successful
+            assert "ros2 param set /ked_params camshaft_speed_rpm 300.0" in r.reason
+            assert sim.runner.target_omega == pytest.approx(400.0 * math.pi / 30)
+            r = on_params.set("model.J2", 0.3)
+            assert not r.successful and on_params.get("model.J2") == 0.2
+
+
+ROS = ["--ros-args", "--log-level", "warn"]
+
+
+def _run(exe: str, *ros: str, timeout: float = 60):
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-m", f"ked_twin.nodes.{exe}", *ROS, *ros],
+                          capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.mark.parametrize(("exe", "arg"), [
+    ("param_node", "camshaft_speed_rpm:=-50"), ("param_node", "camshaft_speed_rpm:=700"),
+    ("param_node", "flywheel_inertia:=0.0"), ("param_node", "camshaft_speed_rpm:=.nan"),
+    ("param_node", "camshaft_speed_rpm:=fast"), ("sim_node", "sample_rate_hz:=-5"),
+    ("sim_node", "camshaft_speed_rpm:=700"), ("comparator_node", "warn_nrmse:=-1")])
+def test_a_bad_start_up_value_is_one_line_and_exit_2(exe, arg):
+    p = _run(exe, "-p", arg)
+    lines = p.stderr.strip().splitlines()
+    assert p.returncode == 2, p.stderr
+    assert len(lines) == 1 and arg.split(":=")[0] in lines[0], p.stderr
+
+
+def test_start_up_integers_are_doubles_and_model_is_the_machine(tmp_path):
+    """`-p camshaft_speed_rpm:=300` (an integer) is 300.0, so is an integer in a params file;
+    model.* from a params file is ignored with one warning, model.J2 is flywheel_inertia."""
+    import subprocess
+    import sys
+
+    from ked_twin.model.machine import nominal
+
+    f = tmp_path / "params.yaml"
+    f.write_text("ked_params:\n  ros__parameters:\n    flywheel_inertia: 1\n"
+                 "    model.J1: 9.9\n    model.J2: 0.5\n")
+    proc = subprocess.Popen([sys.executable, "-m", "ked_twin.nodes.param_node", *ROS,
+                             "-p", "camshaft_speed_rpm:=300", "--params-file", str(f)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        with ros_context():
+            ctl = Ctl("ked_params")
+            with spinning(ctl):
+                got = {n: ctl.get(n) for n in ("camshaft_speed_rpm", "flywheel_inertia",
+                                               "model.J1", "model.J2")}
+    finally:
+        proc.terminate()
+        _out, err = proc.communicate(timeout=20)
+    assert proc.returncode == 0, err
+    assert got["camshaft_speed_rpm"] == 300.0 and isinstance(got["camshaft_speed_rpm"], float)
+    assert got["flywheel_inertia"] == 1.0 == got["model.J2"]
+    assert got["model.J1"] == nominal().J1
+    warnings = [ln for ln in err.splitlines() if "ignored" in ln]
+    assert len(warnings) == 1 and "model.J1" in warnings[0] and "model.J2" in warnings[0], err
