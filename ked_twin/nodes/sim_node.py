@@ -34,6 +34,7 @@ from ._cli import (
     set_own,
     startup,
 )
+from .branch_watch import BranchWatch, steadiest_start
 from .param_node import RUNTIME, check_runtime
 
 SAMPLE_COLS = ("ddgamma5", "alpha2", "dalpha2", "gamma5", "dgamma5")
@@ -76,6 +77,11 @@ class SimNode(Node):
         if g("flywheel_inertia").value != J2:
             self.runner.set_J2(float(g("flywheel_inertia").value))
         self.add_on_set_parameters_callback(owned_by(self, self.params_node, RUNTIME))
+        # start on the machine's steady cycle (the steadiest branch, as the comparator's twin),
+        # not from rest: the 6 Hz mode takes a minute to settle
+        self.runner.sim.set_state(steadiest_start(
+            self.machine, rpm0, float(self.runner.sim.p[d.J2])), 0.0)
+        self.watch = BranchWatch(self.machine, self.n_cycle)
         self.R_a = self.machine.R_a
 
         self.pub_accel = self.create_publisher(Imu, "twin/rocker/accel", msgs.sensor_qos(100))
@@ -139,6 +145,7 @@ class SimNode(Node):
             else:
                 self.runner.set_J2(float(value))
             if self.get_parameter(name).value != float(value):
+                self.watch.reset()
                 set_own(self, name, float(value))
                 self.get_logger().info(f"{name} -> {float(value):g}")
 
@@ -159,8 +166,11 @@ class SimNode(Node):
             self._samples.append((ts, vals))
             for tc in self.runner.tacho_instants(rows):
                 self._events.append((tc, "tacho", None))
+            settled = abs(self.runner.sim.p[d.OMEGA] - self.runner.target_omega) < 1e-9
             for cyc in cycles:
-                self._events.append((cyc.t1, "cycle", cyc.per_angle(self.n_cycle)))
+                per = cyc.per_angle(self.n_cycle)
+                self.watch.feed(per["rocker_accel"], per["camshaft_speed_rpm"], settled)
+                self._events.append((cyc.t1, "cycle", per))
             self._compute_wall += time.perf_counter() - w0
 
     def _tick(self) -> None:
@@ -203,14 +213,18 @@ class SimNode(Node):
         self._late.clear()
         rtf = self.runner.t / max(self._compute_wall, 1e-9)
         lag = float(late.max())
-        level = DiagnosticStatus.OK if rtf > 2.0 and lag < 0.05 else DiagnosticStatus.WARN
-        text = "running" if level == DiagnosticStatus.OK else "falling behind"
+        J2 = float(self.runner.sim.p[d.J2])
+        target = self.runner.target_omega * 30.0 / np.pi
+        st = self.watch.status(target, J2, ramping=abs(self.runner.rpm - target) > 1e-6)
+        behind = not (rtf > 2.0 and lag < 0.05)
+        level = DiagnosticStatus.WARN if behind or st.level == "WARN" else DiagnosticStatus.OK
+        text = f"falling behind; {st.message}" if behind else st.message
         self.pub_diag.publish(msgs.diagnostic(msgs.status_name(self), level, text, {
             "compute_real_time_factor": rtf, "publish_lag_max_ms": 1e3 * lag,
             "publish_lag_mean_ms": 1e3 * float(late.mean()), "model_time_s": rel,
-            "camshaft_speed_rpm": self.runner.rpm,
-            "flywheel_inertia": float(self.runner.sim.p[d.J2]),
-            "samples_published": self._published}, self.get_clock().now().to_msg()))
+            "camshaft_speed_rpm": self.runner.rpm, "target_speed_rpm": target,
+            "flywheel_inertia": J2, "samples_published": self._published, **st.values},
+            self.get_clock().now().to_msg()))
 
 
 def main(args: list[str] | None = None) -> None:
