@@ -1,6 +1,8 @@
-"""ament_python package: executables in lib/ked_twin, the ament index marker, config and launch."""
+"""ament_python package: executables in lib/ked_twin, the ament index marker, config, launch
+and the shipped bags."""
 
 from glob import glob
+from pathlib import Path
 
 from setuptools import find_packages, setup
 
@@ -14,6 +16,12 @@ EXECUTABLES = {
     "close_loop": "ked_twin.close_loop:_entry",
 }
 
+def bag_files() -> list[tuple[str, list[str]]]:
+    """The shipped recordings, each to share/ked_twin/bags/NAME (launch's bag:=NAME)."""
+    return [(f"share/{PACKAGE}/bags/{Path(d).name}", sorted(glob(f"{d}/*")))
+            for d in sorted(glob("bags/*")) if Path(d, "metadata.yaml").is_file()]
+
+
 setup(
     name=PACKAGE,
     version="0.1.0",
@@ -23,6 +31,7 @@ setup(
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
+        *bag_files(),
     ],
     install_requires=["setuptools"],
     zip_safe=True,
