@@ -3,6 +3,7 @@
 Everything on loopback DDS (scripts/env.sh), measured in this one run:
 - sim_node (its own process) at 2 kHz: a subscriber here measures arrival time minus stamp
   (jitter) and the sample rate; the node's diagnostics give its compute real-time factor;
+  /proc gives its CPU seconds per wall second (the share of one core it takes);
 - comparator_node (here, single-threaded executor) fed by a publisher process sending
   pre-serialized Imu messages at multiples of 5 kHz: the largest multiple with nothing dropped.
 Run: .venv/bin/python bench/bench_nodes.py
@@ -15,6 +16,7 @@ import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -62,6 +64,12 @@ def spin(node):
     return ex
 
 
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process so far (s), from /proc."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def bench_sim(seconds: float = 8.0) -> None:
     proc = subprocess.Popen([sys.executable, "-m", "ked_twin.nodes.sim_node"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -84,8 +92,11 @@ def bench_sim(seconds: float = 8.0) -> None:
         t0 = time.time()
         while not late and time.time() - t0 < 30:
             time.sleep(0.05)
+        time.sleep(2.0)  # past the start-up (branch search, first chunks)
         late.clear()
+        c0, w0 = cpu_seconds(proc.pid), time.monotonic()
         time.sleep(seconds)
+        cpu = (cpu_seconds(proc.pid) - c0) / (time.monotonic() - w0)
         n = len(late)
         lat = np.array(late[:n]) * 1e3
     finally:
@@ -97,7 +108,8 @@ def bench_sim(seconds: float = 8.0) -> None:
     print(f"sim_node at 2 kHz: {n / seconds:.0f} samples/s received; stamp-to-arrival latency "
           f"median {np.median(lat):.2f} ms; jitter (latency - its minimum) median "
           f"{np.median(j):.2f} ms, p99 {np.percentile(j, 99):.2f} ms, max {j.max():.2f} ms; "
-          f"compute real-time factor {np.median(rtf) if rtf else float('nan'):.0f}x")
+          f"compute real-time factor {np.median(rtf) if rtf else float('nan'):.0f}x; "
+          f"CPU {100 * cpu:.0f} % of one core")
 
 
 def bench_comparator(seconds: float = 2.0) -> None:

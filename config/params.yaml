@@ -6,7 +6,7 @@
     points_per_cycle: 720
     chunk_s: 0.05
     lead_s: 0.1
-    publish_period_s: 0.0005
+    publish_period_s: 0.005
     speed_ramp_rpm_per_s: 200.0
     params_node: ked_params
 /**/ked_params:

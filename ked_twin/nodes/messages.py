@@ -107,6 +107,51 @@ def diagnostic(node_name: str, level: bytes, message: str, values: dict[str, obj
     return arr
 
 
+def _split(t: float) -> tuple[int, int]:
+    """(sec, nanosec) of t (s), exactly as to_time."""
+    sec = math.floor(t)
+    nsec = round((t - sec) * 1e9)
+    if nsec >= 1_000_000_000:
+        sec, nsec = sec + 1, nsec - 1_000_000_000
+    return int(sec), nsec
+
+
+class CdrTemplate:
+    """A message serialized once; per sample only its stamp and doubles are patched in (the
+    bytes rclpy would serialize, at a fraction of the cost of building the message object).
+
+    The doubles' offsets are found by serializing distinct sentinel values, so the layout is
+    the middleware's own, not a hand-computed one."""
+
+    def __init__(self, make, n_doubles: int) -> None:
+        from rclpy.serialization import serialize_message
+
+        sentinels = [1.0 + k * 2.0 ** -40 + 3.0 ** -30 for k in range(n_doubles)]
+        raw = bytes(serialize_message(make(*sentinels)))
+        if raw[1] != 0x01:
+            raise ValueError("not little-endian CDR")
+        self.offsets = [raw.index(struct.pack("<d", v)) for v in sentinels]
+        self.buf = bytearray(raw)
+
+    def pack(self, t: float, *values: float) -> bytes:
+        """The message with header.stamp t (s) and the doubles, as bytes to publish."""
+        buf = self.buf
+        struct.pack_into("<iI", buf, 4, *_split(t))
+        for off, v in zip(self.offsets, values, strict=True):
+            struct.pack_into("<d", buf, off, v)
+        return bytes(buf)
+
+
+def imu_template(frame_id: str = "rocker_accel") -> CdrTemplate:
+    """imu(t, a_t) as a template: pack(t, a_t)."""
+    return CdrTemplate(lambda a: imu(0.0, a, frame_id), 1)
+
+
+def joint_state_template() -> CdrTemplate:
+    """joint_state as a template: pack(t, alpha2, gamma5, dalpha2, dgamma5)."""
+    return CdrTemplate(lambda p0, p1, v0, v1: joint_state(0.0, (p0, p1), (v0, v1)), 4)
+
+
 class ImuCdr:
     """Reads stamp and linear_acceleration.x straight from an Imu's CDR bytes (no deserialize).
 

@@ -38,7 +38,8 @@ from .branch_watch import BranchWatch, steadiest_start
 from .param_node import RUNTIME, check_runtime
 
 SAMPLE_COLS = ("ddgamma5", "alpha2", "dalpha2", "gamma5", "dgamma5")
-PUBLISH_PERIOD_S = 0.0005  # s between wake-ups
+PUBLISH_PERIOD_S = 0.005  # s between wake-ups: 10 samples at a time at 2 kHz
+TWO_PI = 2.0 * np.pi
 
 
 class SimNode(Node):
@@ -89,6 +90,7 @@ class SimNode(Node):
         self.pub_tacho = self.create_publisher(TimeReference, "twin/camshaft/tacho", 10)
         self.pub_cycle = self.create_publisher(Float64MultiArray, "twin/cycle", 10)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self._imu_cdr, self._joints_cdr = msgs.imu_template(), msgs.joint_state_template()
 
         self.t0_clock: float | None = None   # clock time (s) of model time 0
         self._next_sample = 0                 # index k of the next sample, at k / fs
@@ -182,15 +184,18 @@ class SimNode(Node):
         rel = now - self.t0_clock
         self._compute_ahead(rel + self.lead)
         base = self.t0_clock
+        imu, joints = self._imu_cdr.pack, self._joints_cdr.pack
+        pub_a, pub_j, R_a = self.pub_accel.publish, self.pub_joints.publish, self.R_a
         while self._samples and self._samples[0][0][0] <= rel:
+            # every sample due by now goes out at this wake-up, each with its own stamp
             ts, vals = self._samples[0]
             n = int(np.searchsorted(ts, rel, side="right"))
-            for j in range(n):
-                stamp = base + ts[j]
-                a, a2, da2, g5, dg5 = vals[j]
-                self.pub_accel.publish(msgs.imu(stamp, self.R_a * a))
-                self.pub_joints.publish(msgs.joint_state(stamp, (a2 % (2 * np.pi), g5), (da2, dg5)))
-                self._late.append(rel - ts[j])
+            for t, (a, a2, da2, g5, dg5) in zip(ts[:n].tolist(), vals[:n].tolist(),
+                                                strict=True):
+                stamp = base + t
+                pub_a(imu(stamp, R_a * a))
+                pub_j(joints(stamp, a2 % TWO_PI, g5, da2, dg5))
+            self._late.extend((rel - ts[:n]).tolist())
             self._published += n
             if n == len(ts):
                 self._samples.popleft()
