@@ -15,7 +15,7 @@ import math
 from collections.abc import Callable
 
 import numpy as np
-from scipy.optimize import least_squares, minimize_scalar
+from scipy.optimize import least_squares, minimize, minimize_scalar
 
 from ..model.effects import Effect, bounds
 
@@ -52,6 +52,25 @@ def normalized_lsq(resid, x0, lo, hi, max_nfev: int, step: float = 0.01) -> np.n
     r0 = f(u0)
     r = _lsq_abs(f, u0, step, max_nfev)
     return lo + (r if float(np.sum(f(r) ** 2)) <= float(np.sum(r0**2)) else u0) * span
+
+
+def polish(resid, x0, lo, hi, max_nfev: int) -> np.ndarray:
+    """Nelder-Mead from x0 on a simplex of 3 % of each value (at least 0.5 % of its range),
+    within bounds: where impacts make the cost rough on the scale of a finite-difference step,
+    least squares stalls short of the optimum and a simplex does not."""
+    x0, lo, hi = (np.asarray(v, float) for v in (x0, lo, hi))
+    h = np.maximum(0.03 * np.abs(x0), 0.005 * (hi - lo))
+    h = np.where(x0 + h <= hi, h, -h)
+
+    def cost(x):
+        return float(np.sum(resid(np.clip(x, lo, hi)) ** 2))
+
+    simplex = np.vstack([x0, x0 + np.diag(h)])
+    r = minimize(cost, x0, method="Nelder-Mead",
+                 options={"initial_simplex": simplex, "maxfev": max_nfev, "xatol": 1e-4,
+                          "fatol": 1e-12})
+    x = np.clip(r.x, lo, hi)
+    return x if cost(x) < cost(x0) else x0
 
 
 def _lsq_abs(f, u0, step, max_nfev):

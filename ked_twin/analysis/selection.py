@@ -24,7 +24,7 @@ import numpy as np
 from ..model import effects as fx
 from ..model.effects import Effect, Effects
 from .evaluation import Evaluator, Stack, View
-from .fitters import FITTERS, normalized_lsq
+from .fitters import FITTERS, normalized_lsq, polish
 from .offset import correlation_length
 
 MODEL_FLOOR = 0.015    # NRMSE of the nominal twin against an independent nominal machine
@@ -235,37 +235,55 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
 
 def _best_pair(exps, fits: list[Candidate], say, workers) -> Candidate | None:
     """The best second effect on top of the best first one (every other candidate: effects
-    that interact strongly need not help alone) and of the runner-up (the promising ones);
-    the two best pairs are refined jointly before they are compared."""
+    that interact strongly need not help alone) and of the runner-up (the promising ones).
+    The first effect fitted alone takes more than its share, so its size is scanned with the
+    second refitted on each; the best two pairs are refined jointly, the better backfitted."""
     pairs: list[Candidate] = []
     for k, first in enumerate(fits[:2]):
         others = [c.name for c in (fits if k == 0 else fits[:5]) if c.name != first.name
                   and c.name not in fx.NUISANCE]
-        pairs += _fit_all(exps, others, first.model, say, workers)[:4 if k == 0 else 1]
+        pairs += _fit_all(exps, others, first.model, say, workers)[:None if k == 0 else 1]
     pairs.sort(key=lambda c: c.select_nrmse)
-    # a scan of the first effect's size ranks the pairs, backfitting settles the best of them
-    models = sorted((_profile_scan(exps, c.model, cheap=c.seconds < 2.0) for c in pairs[:4]),
-                    key=lambda mdl: pooled(exps, "fit", mdl, weighted=True)[0])
-    if not models:
+    # ranked at the first effect's lone size, a pair says little: every pair whose second
+    # effect is cheap to refit is scanned, the dearer ones only when they already rank well
+    scan = [c for i, c in enumerate(pairs) if i < 4 or c.evals < CHEAP_RUNS]
+    if not scan:
         return None
-    model = backfit(exps, models[0], sweeps=4)
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        models = list(pool.map(lambda c: _profile_scan(exps, c.model, c.evals < CHEAP_RUNS),
+                               scan))
+    models.sort(key=lambda mdl: pooled(exps, "fit", mdl, weighted=True)[0])
+    refined = [joint_refine(exps, mdl, check=False) for mdl in models[:2]]
+    refined = [r if pooled(exps, "fit", r, weighted=True)[0]
+               <= pooled(exps, "fit", mdl, weighted=True)[0] else mdl
+               for r, mdl in zip(refined, models, strict=False)]
+    model = backfit(exps, min(refined, key=lambda mdl: pooled(exps, "fit", mdl,
+                                                              weighted=True)[0]), sweeps=2)
     err = pooled(exps, "select", model, weighted=True)[0]
-    say(f"  {' + '.join(e.name for e in model)} backfitted: select nrmse {err:.4f}")
+    say(f"  {' + '.join(e.name for e in model)} scanned, refined, backfitted: select nrmse "
+        f"{err:.4f}  {' '.join(_fmt(e.parameters) for e in model)}")
     last = model[-1]
     return Candidate(last.name, last.parameters, model[:-1], select_nrmse=err,
                      fit_nrmse=pooled(exps, "fit", model, weighted=True)[0])
 
 
+CHEAP_RUNS = 100   # a second effect refitted in fewer model runs is scanned densely
+DENSE = tuple(np.round(np.arange(0.45, 1.16, 0.05), 2))
+COARSE = (0.6, 0.75, 0.9, 1.1)
+
+
 def _profile_scan(exps: list[Experiment], model: Effects, cheap: bool = False) -> Effects:
     """The first effect's size scaled down and up, the second refitted on each (its whole
-    fit where that is cheap, else refined locally): the first effect fitted alone takes more
-    than its share, and backfitting alone can stall there."""
+    fit where that is cheap, on a dense grid: an impact effect's cost has narrow holes; else
+    refined locally on a coarse one)."""
     if len(model) != 2 or model[0].name in fx.NUISANCE:
         return model
     first, second = model
     size = _free(first)[0]
     best: tuple[float, Effects] = (pooled(exps, "fit", model, weighted=True)[0], model)
-    for f in (0.6, 0.75, 0.9, 1.1):
+    for f in DENSE if cheap else COARSE:
+        if f == 1.0:
+            continue
         scaled = Effect(first.name, {**first.parameters, size: first.parameters[size] * f})
         if cheap:
             c = fit_candidate(exps, second.name, (scaled,))
@@ -274,7 +292,7 @@ def _profile_scan(exps: list[Experiment], model: Effects, cheap: bool = False) -
             cand, err = c.model, c.fit_nrmse
         else:
             cand = (scaled, *joint_refine(exps, (second,), (scaled,), max_nfev=12,
-                                          check=False))
+                                          check=False, polished=False))
             err = pooled(exps, "fit", cand, weighted=True)[0]
         if err < best[0]:
             best = (err, cand)
@@ -341,9 +359,11 @@ def _unpack(effects: Effects, x) -> Effects:
 
 
 def joint_refine(exps: list[Experiment], effects: Effects, base: Effects = (),
-                 max_nfev: int | None = None, check: bool = True) -> Effects:
+                 max_nfev: int | None = None, check: bool = True,
+                 polished: bool = True) -> Effects:
     """Every continuous parameter of every effect at once, on the fit cycles, with `base`
-    underneath unchanged. check: keep the result only if the select cycles agree."""
+    underneath unchanged: least squares, then a simplex polish (fitters.polish). check: keep
+    the result only if the select cycles agree."""
     x0, lo, hi = _pack(effects)
     target = _target(exps)
 
@@ -351,6 +371,8 @@ def joint_refine(exps: list[Experiment], effects: Effects, base: Effects = (),
         return (_model(exps, base + _unpack(effects, x)) - target) / math.sqrt(target.size)
 
     x = normalized_lsq(resid, x0, lo, hi, max_nfev=max_nfev or 8 * len(x0))
+    if polished:
+        x = polish(resid, x, lo, hi, max_nfev=15 * len(x0))
     refined = _unpack(effects, x)
     if not check:
         return refined
