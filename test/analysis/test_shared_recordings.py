@@ -20,17 +20,8 @@ KEY = json.loads((ROOT / "key.json").read_text())["cases"] if (ROOT / "key.json"
     else {}
 
 
-# S06 (cam backlash + unbalance at 200 rpm): the twin's cost there is a narrow hole in a rough
-# landscape (impacts; steady states that converge only near the truth), and which pair the search
-# lands on changes with small changes of the search (README's table). A known failure, not run
-# in CI (4 minutes): scripts/shared_recordings.py --only S06 runs it.
-HARD = {"S06"}
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.xfail(
-    strict=False, reason="two interacting effects: found, not fitted within 10 % (open)"))
-    if n in HARD else n for n in sorted(KEY)] or ["(none)"])
+@pytest.mark.parametrize("name", sorted(KEY) or ["(none)"])
 def test_labelled_recording(name):
     if not KEY:
         pytest.skip(f"no labelled recordings at {ROOT}: ../shared/recordings is absent")
