@@ -28,7 +28,7 @@ from .compare import complete_cycles, resample
 from .evaluation import STEPS, Evaluator, grid_size
 from .evaluation import lowpass as _lowpass
 from .recording import Recording
-from .selection import Experiment, Selection, pooled, select, split, spread
+from .selection import Experiment, Selection, pooled, select, split, spread, transfer
 
 START_OFFSET_DEG = 1.5  # a tachometer offset above this is applied before any fit
 SPEED_STEP = 0.02     # consecutive cycles more than 2 % apart in speed: another experiment
@@ -52,6 +52,7 @@ class Analysis:
     candidates: tuple[str, ...]
     seconds: float = 0.0
     branch: dict = field(default_factory=dict)
+    transfer: list[dict] = field(default_factory=list)  # selection.transfer, several speeds
 
 
 def _segments(pairs: list[tuple[float, float]]) -> list[list[tuple[float, float]]]:
@@ -123,6 +124,11 @@ def attach_twins(exps: list[Experiment], m: Machine,
             why = screen.not_cam_motion(target, ev.nominal, e.rpm)
             if why:  # before anything is said or fitted: fitting effects to it is fiction
                 raise InputError(f"{e.source}: {why}; nothing to analyse")
+            flip = best is None and screen.reversed_sensor(ev.nominal_at, target)
+            if flip:  # the sign is the sensor's, not the machine's: compare from the right one
+                e.fit, e.select, e.eval = -e.fit, -e.select, -e.eval
+                target = e.fit_mean
+                e.notes.append(f"{e.source}: {flip}")
             phi, u, cost = tacho_offset.estimate(ev.nominal_at, target)
             if best is None or cost < best[0]:
                 best = (cost, ev, phi, u)
@@ -200,6 +206,9 @@ def analyse(recordings: list[tuple[Recording, str]], m: Machine,
         notes.insert(0, f"the tachometer fires {math.degrees(phi):.1f} deg of cam angle from "
                         "alpha2 = 0 (a mounting offset): every comparison is made from there")
     a = Analysis(exps, sel, phi, u, notes, candidates)
+    if len({round(e.rpm) for e in exps}) > 1:
+        say("each speed predicted from the others' fit (does the effect transfer?)")
+        a.transfer = transfer(exps, sel.effects)
     a.seconds = time.perf_counter() - t_start
     return a
 

@@ -71,6 +71,7 @@ def report_dict(sources: list[str], a: Analysis) -> dict:
         "cycle_to_cycle_spread": [e.spread for e in a.experiments],
         "nominal_twin_repeats": periodic,
         "residual": _residual(a),
+        "transfer": a.transfer,
         "notes": a.notes,
         "seconds": round(a.seconds, 2),
     }
@@ -191,4 +192,9 @@ def summary(r: dict, residual_line: str) -> str:
         lines.append(f"  effect: none ({r['reason']})")
     lines.append(f"  after: nrmse {r['error_after']['nrmse']:.4f}, rms "
                  f"{r['error_after']['rms']:.1f} rad/s^2 (evaluated cycles)")
+    for x in r.get("transfer", []):
+        lines.append(f"  at {x['speed_rpm']:.1f} rpm, fitted only at "
+                     f"{', '.join(f'{v:.1f}' for v in x['fitted_at_rpm'])} rpm: nrmse "
+                     f"{x['nrmse_before']:.4f} -> {x['nrmse_held_out']:.4f} (all speeds "
+                     f"{x['nrmse_all_speeds']:.4f})")
     return "\n".join(lines)

@@ -422,3 +422,23 @@ def uncertainties(exps: list[Experiment], effects: Effects) -> list[dict[str, fl
 
 def _fmt(p: dict[str, float]) -> str:
     return " ".join(f"{k}={v:.4g}" for k, v in p.items())
+
+
+def transfer(exps: list[Experiment], effects: Effects) -> list[dict]:
+    """Each speed predicted by the effects fitted at the other speeds only: an effect that is
+    physics holds at a speed it was not fitted at, a curve fit does not. One entry per
+    experiment (none with fewer than two, or no effects): its evaluated cycles' NRMSE with the
+    nominal twin, with the effects as found, and with them refitted without this experiment."""
+    if len(exps) < 2 or not effects:
+        return []
+    out = []
+    for i, e in enumerate(exps):
+        others = exps[:i] + exps[i + 1:]
+        refit = joint_refine(others, effects, check=False, polished=False)
+        out.append({"source": e.source, "speed_rpm": round(e.rpm, 3),
+                    "fitted_at_rpm": [round(o.rpm, 3) for o in others],
+                    "nrmse_before": pooled([e], "eval", ())[0],
+                    "nrmse_all_speeds": pooled([e], "eval", effects)[0],
+                    "nrmse_held_out": pooled([e], "eval", refit)[0],
+                    "parameters_held_out": [x.to_dict()["parameters"] for x in refit]})
+    return out

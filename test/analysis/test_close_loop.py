@@ -106,6 +106,11 @@ def test_two_speeds_fit_one_machine(tmp_path):
     assert abs(r["effects"][0]["parameters"]["k4"] - 3000.0) < 0.1 * (4378.0 - 3000.0)
     assert len(r["error_after"]["parts"]) == 2
     assert all(p["nrmse"] < 0.03 for p in r["error_after"]["parts"]), r["error_after"]
+    # physics transfers: each speed predicted by the belt fitted at the other alone
+    assert sorted(x["speed_rpm"] for x in r["transfer"]) == sorted(r["speeds_rpm"])
+    for x in r["transfer"]:
+        assert x["fitted_at_rpm"] == [s for s in r["speeds_rpm"] if s != x["speed_rpm"]]
+        assert x["nrmse_held_out"] < 0.2 * x["nrmse_before"], r["transfer"]
 
 
 def test_the_loop_can_be_iterated(tmp_path):
