@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Callable
 
 import numpy as np
 
@@ -61,6 +62,32 @@ def not_cam_motion(measured: np.ndarray, twin: np.ndarray, rpm: float) -> str | 
     return (f"the accelerometer reads {ratio:.2g} times the twin's rms acceleration ({rms_m:.3g} "
             f"against {rms_t:.3g} rad/s^2 at {rpm:.1f} rpm): a dead sensor, a loose cable, a "
             f"rocker standing still or wrong units, not a cam motion")
+
+
+REVERSED_NRMSE = 0.5  # minus the twin this close, plus it far off (2x, +0.3): a reversed sensor
+
+
+def reversed_sensor(model_at: Callable[[float], np.ndarray], measured: np.ndarray
+                    ) -> str | None:
+    """Why the measured cycle is the twin's with its sign inverted (an accelerometer mounted
+    the other way round, or a DAQ channel with a negative gain), or None.
+
+    model_at(offset) is the twin's cycle seen from a tachometer at that cam angle (rad), as for
+    offset.estimate; both sides are matched at their best offset, so a symmetric cam law whose
+    inverted cycle is its own shifted copy is no reversal."""
+    from . import offset
+
+    energy = float(np.sum(np.square(measured)))
+    if energy == 0.0:
+        return None
+    plus = math.sqrt(offset.estimate(model_at, measured)[2] / energy)
+    minus = math.sqrt(offset.estimate(model_at, -measured)[2] / energy)
+    if minus < REVERSED_NRMSE and plus > max(2.0 * minus, minus + 0.3):
+        return (f"the accelerometer reads minus the twin's acceleration (nrmse {minus:.2f} "
+                f"against minus the twin, {plus:.2f} against it): a reversed sensor, mounted "
+                "the other way round or with its sign inverted in the DAQ; analysed with its "
+                "sign reversed (INTERFACE.md: positive towards increasing gamma5)")
+    return None
 
 
 Cycle = tuple  # (t0, t1, t, a) as stream.CycleStream.ready() hands them out

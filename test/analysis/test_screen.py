@@ -105,3 +105,37 @@ def test_not_cam_motion_names_dead_sensor_and_wrong_units():
     assert "0.1 times" in screen.not_cam_motion(twin / 9.81, twin, 300.0)
     assert "dead sensor" in screen.not_cam_motion(np.zeros(100) + 0.5, twin, 300.0)
     assert screen.not_cam_motion(twin * 1000.0, twin, 300.0) is not None
+
+
+def _cam_like(n=256):
+    x = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
+    # a rise and a return of different lengths: no shift turns the cycle into minus itself
+    return 1000.0 * (np.sin(3 * x) * (x < 2.0) - 0.6 * np.sin(2 * x) * (x > 3.5)), x
+
+
+def _model_at(cycle):
+    n = cycle.size
+
+    def at(offset):
+        return np.roll(cycle, -round(offset / (2 * np.pi) * n))
+    return at
+
+
+def test_reversed_sensor_named_only_when_minus_the_twin_fits():
+    twin, _ = _cam_like()
+    rng = np.random.default_rng(3)
+    noisy = twin + rng.normal(0.0, 20.0, twin.size)
+    assert screen.reversed_sensor(_model_at(twin), noisy) is None
+    why = screen.reversed_sensor(_model_at(twin), -noisy)
+    assert why is not None and "reversed sensor" in why
+    # inverted and seen from a tachometer 20 deg off: still a reversal
+    assert screen.reversed_sensor(_model_at(twin), -np.roll(noisy, 14)) is not None
+    # noise, or a cycle like neither sign: no claim
+    assert screen.reversed_sensor(_model_at(twin), rng.normal(0.0, 500.0, twin.size)) is None
+    assert screen.reversed_sensor(_model_at(twin), np.zeros(twin.size)) is None
+
+
+def test_cycle_whose_minus_is_its_own_shift_is_no_reversal():
+    x = np.linspace(0.0, 2 * np.pi, 256, endpoint=False)
+    twin = 1000.0 * np.sin(2 * x)  # minus it is it, a quarter turn on: the sign cannot be told
+    assert screen.reversed_sensor(_model_at(twin), -twin) is None
