@@ -25,7 +25,10 @@ from .model.machine import ConfigError, Machine, load_machine
 def run(bags: list[str], m: Machine, out: Path, figures: bool = True,
         accel_topic: str = ACCEL_TOPIC, tacho_topic: str = TACHO_TOPIC) -> dict:
     """close_loop on bags: report JSON, augmented machine and figures beside `out`."""
-    recs = [(read_recording(b, accel_topic, tacho_topic), b) for b in bags]
+    def say(line: str) -> None:  # progress of a long read, on stderr as the analysis's
+        print(line, file=sys.stderr, flush=True)
+
+    recs = [(read_recording(b, accel_topic, tacho_topic, progress=say), b) for b in bags]
     a, report, line = rep.analyse_recordings(recs, m)
     rep.write_json(out, report)
     rep.write_augmented(out.with_name(out.stem + ".machine.yaml"), m, a)
@@ -37,7 +40,8 @@ def run(bags: list[str], m: Machine, out: Path, figures: bool = True,
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="close_loop", description=__doc__.splitlines()[0])
-    ap.add_argument("bags", nargs="+", metavar="BAG", help="rosbag2 directory (mcap or sqlite3)")
+    ap.add_argument("bags", nargs="+", metavar="BAG",
+                    help="rosbag2 directory (mcap or sqlite3), or one .mcap or .db3 file")
     ap.add_argument("--json", required=True, help="where to write the report")
     ap.add_argument("--machine", help="machine YAML (default: the nominal machine; a "
                     "REPORT.machine.yaml continues from what an earlier run found)")

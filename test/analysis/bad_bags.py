@@ -21,6 +21,15 @@ def good(seed: int = 1) -> Recording:
     return Recording(r.t.copy(), r.a_t.copy(), r.tacho.copy(), r.source)
 
 
+def good_at(rpm: float, cycles: int, seed: int = 1, fs: float = 2500.0) -> Recording:
+    """A sound recording of the nominal plant at another speed (cached like good)."""
+    key = hash((rpm, cycles, seed, fs))
+    if key not in _CACHE:
+        _CACHE[key] = simulate(PlantConfig(rpm=rpm, cycles=cycles, fs=fs, seed=seed))
+    r = _CACHE[key]
+    return Recording(r.t.copy(), r.a_t.copy(), r.tacho.copy(), r.source)
+
+
 def _storage_file(bag: Path) -> Path:
     return next(p for p in bag.iterdir() if p.suffix in (".mcap", ".db3"))
 
@@ -43,6 +52,8 @@ def make(case: str, where: Path, seed: int = 1) -> Path:
         return bag
     if case == "malformed_messages":
         return _malformed(rec, bag, rng)
+    if case in FIELD:
+        return FIELD[case](bag, rng, seed)
     if case in ("no_accel", "wrong_type"):
         return _odd_topics(rec, bag, accel_as_float64=case == "wrong_type")
     if case.startswith("no_storage"):
@@ -149,6 +160,167 @@ def _malformed(rec: Recording, bag: Path, rng: np.random.Generator) -> Path:
             w.write(out[c.id], ts, raw)
     shutil.rmtree(sound)
     return bag
+
+
+def write_field(rec: Recording, bag: Path, storage: str = "mcap", *,
+                accel_stamps: np.ndarray | None = None, tacho_refs: np.ndarray | None = None,
+                axis: int = 0, channels: int = 1,
+                extra: tuple[tuple[str, str, str | None, bytes], ...] = ()) -> Path:
+    """rec as a field recorder writes it: log time = the true instant of each message, while
+    the messages' own stamps may say otherwise (accel_stamps: each Imu's header.stamp;
+    tacho_refs: each TimeReference's time_ref and stamp). axis: the component of
+    linear_acceleration that carries a_t (0 x, 1 y). channels: /rocker/accel split over this
+    many connections (consecutive blocks of samples). extra: (topic, type, msgdef or None for
+    the Jazzy typestore's, raw message) written once a second beside them (a vendor's topic)."""
+    import struct
+
+    from rosbags.interfaces import (
+        Qos,
+        QosDurability,
+        QosHistory,
+        QosLiveliness,
+        QosReliability,
+        QosTime,
+    )
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    from ked_twin.plant.bagio import _split, imu_template, tacho_cdr
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    stamps = rec.t if accel_stamps is None else accel_stamps
+    refs = rec.tacho if tacho_refs is None else tacho_refs
+    tpl, off = imu_template(ts)
+    plugin = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}[storage]
+
+    def qos(depth: int) -> Qos:  # connections on one topic differ only in their QoS
+        z = QosTime(sec=0, nsec=0)
+        return Qos(QosHistory.KEEP_LAST, depth, QosReliability.RELIABLE,
+                          QosDurability.VOLATILE, z, z, QosLiveliness.AUTOMATIC, z, False)
+
+    with Writer(bag, version=9, storage_plugin=plugin) as w:
+        cas = [w.add_connection("/rocker/accel", "sensor_msgs/msg/Imu", typestore=ts,
+                                offered_qos_profiles=[qos(10 + k)]) for k in range(channels)]
+        ct = w.add_connection("/camshaft/tacho", "sensor_msgs/msg/TimeReference", typestore=ts)
+        cx = [(w.add_connection(topic, typ, typestore=ts) if d is None else
+               w.add_connection(topic, typ, msgdef=d, rihs01="RIHS01_" + "ab" * 32), raw)
+              for topic, typ, d, raw in extra]
+        block = -(-rec.t.size // channels)
+        events = sorted([(t, 0, i) for i, t in enumerate(rec.t)]
+                        + [(t, 1, i) for i, t in enumerate(rec.tacho)]
+                        + [(t, 2, k) for t in np.arange(rec.t[0], rec.t[-1], 1.0)
+                           for k in range(len(cx))])
+        for lt, kind, i in events:
+            ns = round(lt * 1e9)
+            if kind == 0:
+                struct.pack_into("<iI", tpl, 4, *_split(float(stamps[i])))
+                struct.pack_into("<ddd", tpl, off, 0.0, 0.0, 0.0)
+                struct.pack_into("<d", tpl, off + 8 * axis, float(rec.a_t[i]))
+                w.write(cas[i // block], ns, bytes(tpl))
+            elif kind == 1:
+                w.write(ct, ns, tacho_cdr(ts, float(refs[i]), float(refs[i])))
+            else:
+                w.write(cx[i][0], ns, cx[i][1])
+    return bag
+
+
+VENDOR_DEF = "float64 temperature\nstring label\n"
+
+
+def _vendor(defined: bool):
+    def make(bag: Path, rng: np.random.Generator, seed: int) -> Path:
+        raw = rng.bytes(24)  # whatever it holds, nothing here can tell
+        return write_field(good(seed), bag, extra=(
+            ("/acme/spindle_status", "acme_msgs/msg/SpindleStatus",
+             VENDOR_DEF if defined else "", raw),
+            ("/rosout_agg", "acme_msgs/msg/Log", "", raw)))
+    return make
+
+
+def _record_all(bag: Path, rng: np.random.Generator, seed: int) -> Path:
+    """What `ros2 bag record -a` adds: the ROS graph's own topics, all of known types."""
+    from rosbags.typesys import Stores, get_typestore
+    from rosbags.typesys.stores.ros2_jazzy import (
+        builtin_interfaces__msg__Time as Time,
+    )
+    from rosbags.typesys.stores.ros2_jazzy import (
+        diagnostic_msgs__msg__DiagnosticArray as DiagnosticArray,
+    )
+    from rosbags.typesys.stores.ros2_jazzy import (
+        std_msgs__msg__Header as Header,
+    )
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    diag = bytes(ts.serialize_cdr(DiagnosticArray(
+        header=Header(stamp=Time(sec=0, nanosec=0), frame_id=""), status=[]),
+        "diagnostic_msgs/msg/DiagnosticArray"))
+    return write_field(good(seed), bag, extra=(
+        ("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", None, diag),))
+
+
+def _bare_mcap_two_channels(bag: Path, rng: np.random.Generator, seed: int) -> Path:
+    """`mcap merge` of two recordings: one .mcap file, no metadata.yaml, two channels on
+    /rocker/accel (the samples' first half on one, the second half on the other)."""
+    d = write_field(good(seed), bag.with_name(bag.name + "_dir"), channels=2)
+    f = bag.with_suffix(".mcap")
+    _storage_file(d).rename(f)
+    shutil.rmtree(d)
+    return f
+
+
+def _zero_stamps(bag: Path, rng: np.random.Generator, seed: int) -> Path:
+    rec = good(seed)
+    return write_field(rec, bag, accel_stamps=np.zeros(rec.t.size))
+
+
+def _tacho_clock(kind: str):
+    def make(bag: Path, rng: np.random.Generator, seed: int) -> Path:
+        rec = good(seed)
+        if kind == "zero":
+            return write_field(rec, bag, tacho_refs=np.zeros(rec.tacho.size))
+        if kind == "boot":  # a counter since the tachometer's controller booted
+            return write_field(rec, bag, tacho_refs=rec.tacho - rec.t[0] + 73.25)
+        # the DAQ stamps its samples since its own boot, the tachometer on the wall clock:
+        # log time would overlap the tachometer, but not the samples' stamps
+        return write_field(rec, bag, accel_stamps=rec.t - rec.t[0] + 41.5)
+    return make
+
+
+def _inverted(bag: Path, rng: np.random.Generator, seed: int) -> Path:
+    rec = good(seed)
+    rec.a_t = -rec.a_t
+    return write_field(rec, bag)
+
+
+def _signal_on_y(bag: Path, rng: np.random.Generator, seed: int) -> Path:
+    return write_field(good(seed), bag, axis=1)
+
+
+def _two_pulses(second_at: float, rpm: float):
+    """A tachometer with two marks on its disc: the second at `second_at` of a revolution."""
+    def make(bag: Path, rng: np.random.Generator, seed: int) -> Path:
+        rec = good_at(rpm, 6, seed)
+        mid = rec.tacho[:-1] + second_at * np.diff(rec.tacho)
+        rec.tacho = np.sort(np.concatenate([rec.tacho, mid]))
+        return write_field(rec, bag)
+    return make
+
+
+def _no_metadata(storage: str):
+    def make(bag: Path, rng: np.random.Generator, seed: int) -> Path:
+        write_bag(good(seed), bag, storage)  # a recorder killed before it wrote metadata.yaml
+        (bag / "metadata.yaml").unlink()
+        return bag
+    return make
+
+
+FIELD = {"vendor_no_definition": _vendor(False), "vendor_with_definition": _vendor(True),
+         "record_all": _record_all, "bare_mcap_two_channels": _bare_mcap_two_channels,
+         "zero_stamps": _zero_stamps, "tacho_zero": _tacho_clock("zero"),
+         "tacho_boot_clock": _tacho_clock("boot"), "accel_boot_clock": _tacho_clock("accel"),
+         "inverted": _inverted, "signal_on_y": _signal_on_y,
+         "two_pulses_half": _two_pulses(0.5, 400.0), "two_pulses_uneven": _two_pulses(0.37, 300.0),
+         "no_metadata": _no_metadata("mcap"), "no_metadata_sqlite": _no_metadata("sqlite3")}
 
 
 def clear(where: Path) -> None:
