@@ -75,6 +75,31 @@ def _imu_fast(raw: bytes | memoryview) -> tuple[float, float, float, float] | No
     return sec + 1e-9 * nsec, x, y, z
 
 
+_TOLERANT = [False]
+
+
+def _tolerate_unknown_schemas() -> None:
+    """rosbags maps each mcap schema's encoding to a definition format and raises KeyError
+    ("cannot read bag ('unknown')") on any other, as on the 'unknown' rosbag2 writes for a type
+    whose definition it did not find: one foreign topic would block the whole bag. Such a
+    schema reads as having no definition; only our two types are deserialized anyway."""
+    if _TOLERANT[0]:
+        return
+    from rosbags.interfaces import MessageDefinition, MessageDefinitionFormat
+    from rosbags.rosbag2 import storage_mcap
+
+    strict = storage_mcap.get_msgdef
+
+    def get_msgdef(schema: Any) -> MessageDefinition:
+        try:
+            return strict(schema)
+        except KeyError:
+            return MessageDefinition(MessageDefinitionFormat.NONE, "")
+
+    storage_mcap.get_msgdef = get_msgdef
+    _TOLERANT[0] = True
+
+
 def _open(p: Path):
     """A rosbags Reader for a rosbag2 directory or one bare storage file; RecordingError when
     the path is neither (a directory without metadata.yaml names the file to pass instead)."""
@@ -90,6 +115,7 @@ def _open(p: Path):
     if p.is_file() and p.suffix not in STORAGE_SUFFIXES:
         raise RecordingError(f"{p}: cannot read bag (neither a rosbag2 directory nor an .mcap "
                              "or .db3 file)")
+    _tolerate_unknown_schemas()
     return Reader(p)
 
 

@@ -228,12 +228,25 @@ VENDOR_DEF = "float64 temperature\nstring label\n"
 
 
 def _vendor(defined: bool):
+    """Two vendor topics beside ours: one's definition in the bag, or, as rosbag2 records a
+    type it has no definition for, an mcap schema of encoding 'unknown' and no data."""
     def make(bag: Path, rng: np.random.Generator, seed: int) -> Path:
+        import struct
+
         raw = rng.bytes(24)  # whatever it holds, nothing here can tell
-        return write_field(good(seed), bag, extra=(
+        write_field(good(seed), bag, extra=(
             ("/acme/spindle_status", "acme_msgs/msg/SpindleStatus",
              VENDOR_DEF if defined else "", raw),
             ("/rosout_agg", "acme_msgs/msg/Log", "", raw)))
+        if not defined:  # rosbags writes 'ros2msg': the same 7 bytes, so no length changes
+            f = _storage_file(bag)
+            data = f.read_bytes()
+            for name in (b"acme_msgs/msg/SpindleStatus", b"acme_msgs/msg/Log"):
+                head = struct.pack("<I", len(name)) + name + struct.pack("<I", 7)
+                assert head + b"ros2msg" in data
+                data = data.replace(head + b"ros2msg", head + b"unknown")
+            f.write_bytes(data)
+        return bag
     return make
 
 
