@@ -309,12 +309,13 @@ def _signal_on_y(bag: Path, rng: np.random.Generator, seed: int) -> Path:
     return write_field(good(seed), bag, axis=1)
 
 
-def _two_pulses(second_at: float, rpm: float):
-    """A tachometer with two marks on its disc: the second at `second_at` of a revolution."""
+def _two_pulses(second_at: float, rpm: float, second_first: bool = False):
+    """A tachometer with two marks on its disc: the second at `second_at` of a revolution
+    (second_first: the recording's first pulse is that second mark's)."""
     def make(bag: Path, rng: np.random.Generator, seed: int) -> Path:
         rec = good_at(rpm, 6, seed)
         mid = rec.tacho[:-1] + second_at * np.diff(rec.tacho)
-        rec.tacho = np.sort(np.concatenate([rec.tacho, mid]))
+        rec.tacho = np.sort(np.concatenate([rec.tacho[int(second_first):], mid]))
         return write_field(rec, bag)
     return make
 
@@ -333,6 +334,7 @@ FIELD = {"vendor_no_definition": _vendor(False), "vendor_with_definition": _vend
          "tacho_boot_clock": _tacho_clock("boot"), "accel_boot_clock": _tacho_clock("accel"),
          "inverted": _inverted, "signal_on_y": _signal_on_y,
          "two_pulses_half": _two_pulses(0.5, 400.0), "two_pulses_uneven": _two_pulses(0.37, 300.0),
+         "two_pulses_second_first": _two_pulses(0.37, 300.0, second_first=True),
          "no_metadata": _no_metadata("mcap"), "no_metadata_sqlite": _no_metadata("sqlite3")}
 
 

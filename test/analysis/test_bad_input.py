@@ -167,6 +167,19 @@ def test_two_pulses_per_revolution_every_second_used(tmp_path, case, rpm):
     assert any("two tachometer pulses per revolution" in n for n in rec.notes), rec.notes
 
 
+def test_two_pulses_the_second_mark_first_is_placed_by_the_offset(tmp_path):
+    # every second pulse is then the second mark's, 0.37 of a revolution (in time) on: the
+    # tachometer offset estimate finds it, and the nominal machine still explains the recording
+    bag = make("two_pulses_second_first", tmp_path)
+    p = close_loop(bag, tmp_path / "r.json")
+    assert p.returncode == 0, p.stderr
+    r = json.loads((tmp_path / "r.json").read_text())
+    assert any("two tachometer pulses per revolution" in n for n in r["notes"]), r["notes"]
+    assert 110.0 < r["tacho_offset_deg"]["value"] < 150.0, r["tacho_offset_deg"]
+    assert r["effect"] is None and r["error_before"]["nrmse"] < 0.05
+    assert abs(r["speed_rpm"] - 300.0) < 1.0
+
+
 @pytest.mark.parametrize("case", ["extra_pulse", "missing_pulse", "tacho_jitter", "speed_change"])
 def test_one_pulse_per_revolution_is_left_alone(tmp_path, case):
     rec = read_recording(make(case, tmp_path))
