@@ -20,6 +20,14 @@ pip_quiet --no-deps --no-build-isolation -e .
 for exe in .venv/lib/ked_twin/*; do
   [ -e "$exe" ] && ln -sf "../lib/ked_twin/$(basename "$exe")" ".venv/bin/$(basename "$exe")"
 done
+# test/test_fleet.py screenshots the fleet page in a real browser: Debian's chromium, when this
+# runs as root with apt-get (else, or with KED_TWIN_NO_BROWSER=1, that one test skips, saying so)
+if [ -z "${KED_TWIN_NO_BROWSER:-}" ] && ! command -v chromium >/dev/null 2>&1 \
+   && [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
+  echo "[setup] installing chromium (the fleet page's screenshot test)" >&2
+  { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; } \
+    >/dev/null 2>&1 || echo "[setup] chromium not installed: test_fleet's screenshot test will skip" >&2
+fi
 # compile the numba kernels once, into their on-disk cache
 .venv/bin/python -c "import ked_twin.model.integrate as i, ked_twin.model.machine as m; i.steady_state(m.nominal(), 160.0, max_newton=0)" >&2
 echo "$stamp_src" > .venv/.ked_twin_stamp
