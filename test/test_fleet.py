@@ -151,3 +151,26 @@ def test_page_renders_in_chromium(fleet_run):
     rgb = img[..., :3]
     dark = (rgb.mean(axis=2) < 0.5).mean()
     assert 0.002 < dark < 0.5, dark          # text and plots drawn, not a blank page
+
+
+def test_cli_on_an_existing_scheduler(tmp_path, capsys):
+    """--scheduler: the command on a cluster it did not start (a nominal recording, a bare
+    file of random bytes, and a copy of the nominal one: analysed once, two rows)."""
+    from distributed import LocalCluster
+
+    from ked_twin.fleet.__main__ import main
+
+    archive, out = tmp_path / "archive", tmp_path / "out"
+    plan = [Planned("m9", "d1", "a", 250.0), Planned("m9", "d2", "x", corrupt=True)]
+    write_archive(archive, plan, SEED + 1)
+    shutil.copytree(archive / "m9" / "d1" / "a", archive / "m9" / "d3" / "a")
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster:
+        assert main([str(archive), "--out", str(out), "--scheduler",
+                     cluster.scheduler_address, "--no-figures"]) == 0
+    err = capsys.readouterr().err
+    assert "3 recordings" in err and "[2/2]" in err and "[3/" not in err, err
+    rows = _rows(out)
+    assert [rows[k]["status"] for k in sorted(rows)] == ["ok", "failed", "ok"]
+    assert rows["m9/d1/a"]["key"] == rows["m9/d3/a"]["key"]
+    assert rows["m9/d1/a"]["effect_names"] == "" and rows["m9/d1/a"]["figures"] == ""
