@@ -17,10 +17,23 @@ On demand (std_srvs/Trigger ~/close_loop) it runs close_loop's analysis over the
 std_msgs/String), the augmented machine (/comparator/augmented_machine, YAML, transient local;
 also written to `augmented_config_path` when that parameter names a file) and a diagnostic, so a
 running twin can adopt it (sim_node -p machine_config:=...).
+
+By itself, with `auto_close_loop` on (runtime, off by default): when the per-cycle NRMSE stays
+above `warn_nrmse` for `auto_window_cycles` compared cycles (a cycle below
+(1 - `auto_hysteresis`) * warn_nrmse starts the count again, one in between holds it), the same
+analysis runs on those cycles in a worker; when it finds effects and its error_after is at most
+(1 - `auto_min_improvement`) * error_before, the augmented machine becomes this comparator's
+twin and is published (comparator/adopted_machine, YAML, transient local: sim_node
+-p follow_adopted_machine:=true runs it). Each adoption (before, after, effects, parameters,
+uncertainty) goes to /diagnostics (`ked_comparator/auto_close_loop`, also once a second) and
+the log. It never flaps: after an analysis the count starts again on cycles compared with the
+twin then in use, and two analyses are at least `auto_min_interval_s` apart; so a machine that
+drifts is re-fitted when its error creeps above warn again for a window.
 """
 
 from __future__ import annotations
 
+import json
 import queue
 import sys
 import threading
@@ -30,7 +43,12 @@ from pathlib import Path
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from sensor_msgs.msg import Imu, TimeReference
@@ -41,6 +59,7 @@ from ..analysis import health, screen
 from ..analysis.compare import TwinCache, compare_cycle
 from ..analysis.recording import ABSURD_ACCEL, RecordingError, make_recording
 from ..analysis.stream import EXPECTED, CycleStream
+from ..model.machine import ConfigError, Machine, machine_from_dict
 from . import messages as msgs
 from ._cli import (
     declare,
@@ -54,6 +73,15 @@ from ._cli import (
 
 DRAIN_MAX = 2000  # messages taken per wake-up at most, so timers still get their turn
 THRESHOLDS = ("warn_nrmse", "error_nrmse")  # runtime doubles, in [0, 100]
+AUTO_DOUBLES = {  # name: (default, lo, hi, what)
+    "auto_hysteresis": (0.25, 0.0, 0.9, "a cycle below (1 - this) * warn_nrmse starts the "
+                        "count of cycles above warn again; one in between holds it"),
+    "auto_min_interval_s": (60.0, 0.0, 86400.0, "s, at least this long between two automatic "
+                            "analyses"),
+    "auto_min_improvement": (0.5, 0.05, 1.0, "adopt only when error_after <= (1 - this) * "
+                             "error_before"),
+}
+AUTO_MAX_CYCLES = 200  # auto_window_cycles at most (a cycle at 5 kHz, 160 rpm: 30 kB)
 LEVEL = {health.OK: DiagnosticStatus.OK, health.WARN: DiagnosticStatus.WARN,
          health.ERROR: DiagnosticStatus.ERROR, health.STALE: DiagnosticStatus.STALE}
 BAD_MESSAGES = "malformed messages"
@@ -65,7 +93,7 @@ class ComparatorNode(Node):
         super().__init__("ked_comparator", **node_kwargs)
         def P(name, default, desc):  # integers taken for doubles, ranges checked
             return declare(self, name, default, desc)
-        self.add_pre_set_parameters_callback(integers_as_doubles(THRESHOLDS))
+        self.add_pre_set_parameters_callback(integers_as_doubles((*THRESHOLDS, *AUTO_DOUBLES)))
         self.add_on_set_parameters_callback(self._check_params)
         P("points_per_cycle", 720, startup("comparison grid per cycle", 16, 100000))
         for name, default, what in (("warn_nrmse", 0.2, "WARN"), ("error_nrmse", 0.5, "ERROR")):
@@ -77,6 +105,18 @@ class ComparatorNode(Node):
         P("augmented_config_path", "", ParameterDescriptor(
             description="file for the augmented machine ('' = publish only), in an existing "
                         "directory"))
+        P("auto_close_loop", False, ParameterDescriptor(
+            description="run the analysis by itself when the error stays above warn_nrmse, and "
+                        "adopt the augmented machine it finds"))
+        P("auto_window_cycles", 8, ParameterDescriptor(
+            description="compared cycles above warn_nrmse that start an automatic analysis "
+                        "(of those cycles)",
+            integer_range=[IntegerRange(from_value=3, to_value=AUTO_MAX_CYCLES, step=1)]))
+        for name, (default, lo, hi, what) in AUTO_DOUBLES.items():
+            P(name, default, ParameterDescriptor(
+                description=f"{what}, in [{lo:g}, {hi:g}]",
+                floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi,
+                                                         step=0.0)]))
         g = self.get_parameter
         self.machine = machine_parameter(self)
         self.n = int(g("points_per_cycle").value)
@@ -104,7 +144,19 @@ class ComparatorNode(Node):
         latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.pub_report = self.create_publisher(String, "comparator/close_loop", latched)
         self.pub_machine = self.create_publisher(String, "comparator/augmented_machine", latched)
-        self.window: deque = deque(maxlen=int(g("window_cycles").value))
+        self.pub_adopted = self.create_publisher(String, "comparator/adopted_machine", latched)
+        self.window_cycles = int(g("window_cycles").value)
+        self.window: deque = deque(maxlen=self.window_cycles)
+        # automatic close_loop: cycles compared with the twin in use, their count above warn
+        self._recent: deque = deque(maxlen=AUTO_MAX_CYCLES)
+        self._twin_gen = 0           # +1 at each adoption: older comparisons are not counted
+        self._streak = 0
+        self._streak_t0: float | None = None  # monotonic s of the streak's first cycle
+        self._last_auto: float | None = None  # monotonic s the last automatic analysis began
+        self.auto_state = "off"
+        self.auto_runs = 0
+        self.adoptions: list[dict] = []
+        self.last_auto: dict | None = None  # the last automatic analysis's outcome
         self._analysing = threading.Lock()
         self.last_report: dict | None = None
         self.create_service(Trigger, "~/close_loop", self._on_close_loop)
@@ -124,6 +176,12 @@ class ComparatorNode(Node):
                 if path.is_dir() or not path.parent.is_dir():
                     return SetParametersResult(successful=False, reason=(
                         f"augmented_config_path: {path} is no file in an existing directory"))
+        for p in params:
+            if p.name in AUTO_DOUBLES:
+                _d, lo, hi, _w = AUTO_DOUBLES[p.name]
+                why = why_not_in(p.name, p.value, lo, hi, "")
+                if why:
+                    return SetParametersResult(successful=False, reason=why)
         new = {p.name: p.value for p in params if p.name in THRESHOLDS}
         for name, value in new.items():
             why = why_not_in(name, value, 0.0, 100.0, "(NRMSE)")
@@ -228,6 +286,7 @@ class ComparatorNode(Node):
             else:
                 log.info(f"input: {h.message}")
             self._logged = (h.level, now)
+        self._diagnose_auto()
 
     # --- close_loop over live cycles, on demand -------------------------------------------
     def _on_close_loop(self, _req, resp):
@@ -245,23 +304,28 @@ class ComparatorNode(Node):
                         f"comparator/close_loop")
         return resp
 
-    def _close_loop(self, cycles) -> None:
-        import json
-
-        from ..analysis.pipeline import InputError
+    def _analyse(self, cycles, m: Machine) -> tuple[object, dict, str, str]:
+        """(analysis, report, residual line, augmented machine YAML) of these live cycles of
+        machine m, by close_loop's analysis; the report is published on comparator/close_loop."""
         from ..analysis.report import analyse_recordings, augmented_yaml
 
+        t = np.concatenate([c[2] for c in cycles])
+        a = np.concatenate([c[3] for c in cycles]) * m.R_a
+        t, idx = np.unique(t, return_index=True)
+        # every pulse once: consecutive cycles share one, a cycle left out leaves a hole
+        tacho = np.unique([c[0] for c in cycles] + [c[1] for c in cycles])
+        rec = make_recording(t, a[idx], tacho, "live window")
+        ident, report, line = analyse_recordings([(rec, "live window")], m,
+                                                 progress=lambda _s: None)
+        self.pub_report.publish(String(data=json.dumps(report)))
+        return ident, report, line, augmented_yaml(m, ident)
+
+    def _close_loop(self, cycles) -> None:
+        from ..analysis.pipeline import InputError
+
         try:
-            t = np.concatenate([c[2] for c in cycles])
-            a = np.concatenate([c[3] for c in cycles]) * self.machine.R_a
-            t, idx = np.unique(t, return_index=True)
-            tacho = np.array([c[0] for c in cycles] + [cycles[-1][1]])
-            rec = make_recording(t, a[idx], tacho, "live window")
-            ident, report, line = analyse_recordings([(rec, "live window")], self.machine,
-                                                     progress=lambda _s: None)
+            _ident, report, line, text = self._analyse(cycles, self.machine)
             self.last_report = report
-            self.pub_report.publish(String(data=json.dumps(report)))
-            text = augmented_yaml(self.machine, ident)
             self.pub_machine.publish(String(data=text))
             path = self.get_parameter("augmented_config_path").value
             if path:
@@ -286,18 +350,150 @@ class ComparatorNode(Node):
         finally:
             self._analysing.release()
 
+    # --- close_loop by itself: watch, analyse, adopt ---------------------------------------
+    def _watch(self, cycle, c, gen: int, counts: bool) -> None:
+        """Count a compared cycle towards an automatic analysis; start one when due.
+
+        counts: the cycle is a cam motion (a dead sensor's cycles never start a fit)."""
+        g = self.get_parameter
+        if gen != self._twin_gen:
+            return  # compared with the twin before the last adoption
+        self._recent.append(cycle)
+        if not g("auto_close_loop").value:
+            self._streak, self._streak_t0 = 0, None
+            self.auto_state = "off"
+            return
+        warn, hyst = float(g("warn_nrmse").value), float(g("auto_hysteresis").value)
+        if counts and c.nrmse > warn:
+            if self._streak == 0:
+                self._streak_t0 = time.monotonic()
+            self._streak += 1
+        elif c.nrmse < (1.0 - hyst) * warn:
+            self._streak, self._streak_t0 = 0, None
+        need = int(g("auto_window_cycles").value)
+        now = time.monotonic()
+        wait = float(g("auto_min_interval_s").value)
+        if self._streak < need:
+            self.auto_state = f"watching: {self._streak} of {need} cycles above warn"
+        elif self._last_auto is not None and now - self._last_auto < wait:
+            self.auto_state = (f"waiting: {self._streak} cycles above warn, next analysis in "
+                               f"{wait - (now - self._last_auto):.0f} s")
+        elif self._analysing.acquire(blocking=False):
+            cycles = list(self._recent)[-need:]
+            self._last_auto = now
+            self.auto_runs += 1
+            self.auto_state = f"analysing the last {len(cycles)} cycles"
+            self.get_logger().info(f"auto close_loop: {self._streak} cycles above warn_nrmse "
+                                   f"{warn:g}: {self.auto_state}")
+            t_warn = self._streak_t0
+            self._streak, self._streak_t0 = 0, None  # a fresh window after this analysis
+            threading.Thread(target=self._auto_fit, args=(cycles, gen, t_warn),
+                             daemon=True).start()
+
+    def _auto_fit(self, cycles, gen: int, t_warn: float | None) -> None:
+        """The automatic analysis, in a worker: adopt what it finds when clearly better."""
+        import yaml
+
+        from ..analysis.pipeline import InputError
+
+        t_start = time.monotonic()
+        try:
+            base = self.machine
+            _ident, report, line, text = self._analyse(cycles, base)
+            self.last_report = report
+            before = float(report["error_before"]["nrmse"])
+            after = float(report["error_after"]["nrmse"])
+            gain = float(self.get_parameter("auto_min_improvement").value)
+            effs = report["effects"]
+            outcome = {"nrmse_before": before, "nrmse_after": after, "effects": effs,
+                       "cycles": len(cycles), "residual": line,
+                       "analysis_s": time.monotonic() - t_start,
+                       "since_first_warn_s": (time.monotonic() - t_warn
+                                              if t_warn is not None else None)}
+            if not effs:
+                outcome["adopted"], why = False, "no effect explains the residual"
+            elif not after <= (1.0 - gain) * before:
+                outcome["adopted"], why = False, (f"error {before:.3f} -> {after:.3f} is not "
+                                                  f"{gain:g} of it better")
+            else:
+                m = machine_from_dict(yaml.safe_load(text))
+                twins = TwinCache(m)
+                rpm = 60.0 / (cycles[-1][1] - cycles[-1][0])
+                twins(rpm)  # computed here, so the next cycle is compared at once
+                self.machine, self.twins = m, twins
+                self._twin_gen += 1
+                self._recent.clear()
+                self._streak, self._streak_t0 = 0, None
+                outcome["adopted"], why = True, "adopted"
+                outcome["since_first_warn_s"] = (time.monotonic() - t_warn
+                                                 if t_warn is not None else None)
+                self.adoptions.append(outcome)
+                self.pub_adopted.publish(String(data=text))
+            self.last_auto = outcome
+            names = " + ".join(f"{e['name']} {e['parameters']}" for e in effs) or "none"
+            msg = (f"auto close_loop: {why}: effects {names}, nrmse {before:.3f} -> "
+                   f"{after:.3f} on {len(cycles)} cycles ({outcome['analysis_s']:.1f} s)")
+            self.auto_state = (f"adopted {len(self.adoptions)}: {names}" if outcome["adopted"]
+                               else f"not adopted ({why})")
+            if outcome["adopted"]:
+                self.get_logger().warning(msg)
+            else:
+                self.get_logger().info(msg)
+            self._diagnose_auto()
+        except (InputError, RecordingError, ConfigError) as e:
+            self.last_auto = {"adopted": False, "error": str(e)}
+            self.auto_state = f"analysis not run: {e}"
+            self.get_logger().warning(f"auto close_loop not run: {e}")
+        except Exception as e:  # the analysis must never take the comparator down
+            self.last_auto = {"adopted": False, "error": str(e)}
+            self.auto_state = f"analysis failed: {e}"
+            self.get_logger().error(f"auto close_loop failed: {e}")
+        finally:
+            self._analysing.release()
+
+    def _diagnose_auto(self) -> None:
+        """ked_comparator/auto_close_loop: the state and the last adoption, when it is on or
+        has adopted anything."""
+        if not self.get_parameter("auto_close_loop").value and not self.adoptions:
+            return
+        values: dict[str, object] = {"state": self.auto_state,
+                                     "analyses": self.auto_runs,
+                                     "adoptions": len(self.adoptions)}
+        last = self.adoptions[-1] if self.adoptions else None
+        if last is not None:
+            values.update({
+                "adopted_nrmse_before": last["nrmse_before"],
+                "adopted_nrmse_after": last["nrmse_after"],
+                "adopted_effects": json.dumps(last["effects"]),
+                "seconds_from_first_warn_to_adoption": last["since_first_warn_s"]
+                if last["since_first_warn_s"] is not None else "unknown"})
+            for e in last["effects"]:
+                for k, v in e["parameters"].items():
+                    u = (e.get("uncertainty") or {}).get(k)
+                    values[f"{e['name']}.{k}"] = f"{v:.6g}" + (f" +- {u:.2g}" if u is not None
+                                                              else "")
+        if self.last_auto is not None and self.last_auto is not last:
+            values["last_analysis"] = json.dumps(
+                {k: v for k, v in self.last_auto.items() if k != "residual"}, default=str)
+        self.pub_diag.publish(msgs.diagnostic(
+            msgs.status_name(self, "auto_close_loop"), DiagnosticStatus.OK,
+            self.auto_state, values, self.get_clock().now().to_msg()))
+
     def _compare_loop(self) -> None:
         while not self._stop.is_set():
             try:
-                t0, t1, t, a = self._work.get(timeout=0.1)
+                cycle = self._work.get(timeout=0.1)
             except queue.Empty:
                 continue
+            t0 = cycle[0]
             try:
-                self._compare(t0, t1, t, a)
+                self._compare(cycle)
             except Exception as e:  # never let one bad cycle end the comparator
                 self.get_logger().error(f"cycle at {t0:.3f} s not compared: {e}")
 
-    def _compare(self, t0: float, t1: float, t: np.ndarray, a: np.ndarray) -> None:
+    def _compare(self, cycle) -> None:
+        t0, t1, t, a = cycle
+        gen = self._twin_gen
         twin = self.twins(60.0 / (t1 - t0))
         c = compare_cycle(t, a, t0, t1, twin, self.n)
         self.results.append(c)
@@ -308,7 +504,8 @@ class ComparatorNode(Node):
         self.pub_res.publish(msgs.labelled_array({
             "phase": np.arange(self.n) / self.n, "measured": c.measured, "twin": c.twin,
             "residual": c.residual}))
-        self._diagnose(c)
+        no_motion = self._diagnose(c)
+        self._watch(cycle, c, gen, counts=not no_motion)
         self.get_logger().info(f"cycle {self.cycles_compared}: {c.rpm:.1f} rpm, nrmse "
                                f"{c.nrmse:.3f}, rms error {c.rms_error:.0f}, peak error "
                                f"{c.peak_error:.0f} rad/s^2")
@@ -318,7 +515,7 @@ class ComparatorNode(Node):
         self._worker.join(timeout=2.0)
         super().destroy_node()
 
-    def _diagnose(self, c) -> None:
+    def _diagnose(self, c) -> str | None:
         warn, err = self.get_parameter("warn_nrmse").value, self.get_parameter("error_nrmse").value
         no_motion = screen.not_cam_motion(c.measured, c.twin, c.rpm)
         if no_motion:
@@ -335,6 +532,7 @@ class ComparatorNode(Node):
             "accel_received": self.received_accel, "tacho_received": self.received_tacho,
             "bad_messages": self.bad_messages, "rejected_samples": self.stream.rejected},
             self.get_clock().now().to_msg()))
+        return no_motion
 
 
 def main(args: list[str] | None = None) -> None:

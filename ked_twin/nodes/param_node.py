@@ -5,6 +5,11 @@ it into the double the parameter is. Ranges live in ParameterDescriptors, so the
 refuses what is out of range with a reason; NaN, inf and the open lower bound are checked here.
 The machine's model parameters are published read-only as model.*, for dashboards: always
 the machine in use (model.J2 follows flywheel_inertia), never set apart from it.
+
+`machine_config` (a machine YAML, '' = the nominal machine) is runtime too: a file that does
+not load is refused with the loader's reason; a good one becomes the machine in use (model.*,
+and flywheel_inertia takes its J2), and the sim switches to it at its next cycle boundary,
+continuing from its state. Setting '' goes back to the nominal machine.
 """
 
 from __future__ import annotations
@@ -20,10 +25,10 @@ from rcl_interfaces.msg import (
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from ..model.machine import ConfigError, Machine, load_machine
 from ._cli import (
     declare,
     integers_as_doubles,
-    machine_parameter,
     parser_for,
     run_node,
     set_own,
@@ -48,6 +53,16 @@ def runtime_descriptor(name: str) -> ParameterDescriptor:
         floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi, step=0.0)])
 
 
+def load_config(value: object) -> tuple[Machine | None, str | None]:
+    """(machine, None) for a machine_config value ('' = nominal), or (None, why not)."""
+    if not isinstance(value, str):
+        return None, f"machine_config must be a path (string), got {type(value).__name__}"
+    try:
+        return load_machine(value or None), None
+    except ConfigError as e:
+        return None, f"machine_config: {e}"
+
+
 def check_runtime(name: str, value: object) -> str | None:
     """Why value can't be taken for runtime parameter name, or None when it can."""
     if name not in RUNTIME:
@@ -60,7 +75,15 @@ class ParamNode(Node):
     def __init__(self, **node_kwargs) -> None:
         super().__init__("ked_params", **node_kwargs)
         self.setting_own = False
-        m = machine_parameter(self)
+        self.declare_parameter("machine_config", "", ParameterDescriptor(
+            description="machine YAML ('' = the nominal machine); settable while it runs: the "
+                        "sim switches at its next cycle boundary"))
+        m, why = load_config(self.get_parameter("machine_config").value)
+        if m is None:
+            self.get_logger().error(str(why))
+            raise SystemExit(2)
+        self.machine: Machine = m
+        self._loaded: Machine | None = None  # the machine_config being set, loaded once
         self.add_pre_set_parameters_callback(integers_as_doubles(RUNTIME))
         self.add_on_set_parameters_callback(self._validate)
         for name, (default, *_rest) in RUNTIME.items():
@@ -85,16 +108,29 @@ class ParamNode(Node):
 
     def _validate(self, params: list[Parameter]) -> SetParametersResult:
         for p in params:
+            if p.name == "machine_config" and self.has_parameter("model.J2"):
+                self._loaded, why = load_config(p.value)
+                if why:
+                    return SetParametersResult(successful=False, reason=why)
+                continue
             why = check_runtime(p.name, p.value)
             if why:
                 return SetParametersResult(successful=False, reason=why)
         return SetParametersResult(successful=True)
 
     def _follow(self, params: list[Parameter]) -> None:
-        """model.J2 takes every flywheel_inertia that was set (never apart from it)."""
+        """model.J2 takes every flywheel_inertia that was set (never apart from it); a new
+        machine_config sets model.* and flywheel_inertia from that machine."""
         for p in params:
             if p.name == "flywheel_inertia" and self.has_parameter("model.J2"):
                 set_own(self, "model.J2", float(p.value))
+            if p.name == "machine_config" and self._loaded is not None:
+                self.machine, self._loaded = self._loaded, None
+                for f in MODEL_FIELDS:
+                    if f != "J2":
+                        set_own(self, f"model.{f}", float(getattr(self.machine, f)))
+                set_own(self, "flywheel_inertia", float(self.machine.J2))
+                self.get_logger().info(f"machine_config -> {p.value or '(nominal)'}")
 
 
 def main(args: list[str] | None = None) -> None:

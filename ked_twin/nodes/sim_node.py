@@ -4,6 +4,11 @@ Computes ahead of the clock in chunks (model.runner), then publishes each sample
 comes: /twin/rocker/accel (Imu, the virtual accelerometer), /twin/joint_states, one
 /twin/camshaft/tacho per simulated cycle, /twin/cycle (the cycle on a cam-angle grid), and its
 health on /diagnostics. Speed and flywheel inertia come from ked_params while it runs.
+
+The machine can change while it runs, without a restart or a jump in the signals: a new
+`machine_config` on ked_params (a YAML path, '' = nominal), or, with `follow_adopted_machine`,
+each machine the comparator adopts (comparator/adopted_machine, YAML, transient local). The
+twin switches at its next cycle boundary (alpha2 = 2 pi k), continuing from its state.
 """
 
 from __future__ import annotations
@@ -18,11 +23,14 @@ from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, Paramete
 from rcl_interfaces.srv import GetParameters
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
+from rclpy.qos import DurabilityPolicy, QoSProfile
 from sensor_msgs.msg import Imu, JointState, TimeReference
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, String
 
 from ..model import dynamics as d
-from ..model.integrate import C
+from ..model import effects
+from ..model.integrate import STEPS_PER_PERIOD, C, highest_frequency
+from ..model.machine import ConfigError, Machine, machine_from_dict
 from ..model.runner import Runner
 from . import messages as msgs
 from ._cli import (
@@ -35,11 +43,42 @@ from ._cli import (
     startup,
 )
 from .branch_watch import BranchWatch, steadiest_start
-from .param_node import RUNTIME, check_runtime
+from .param_node import RUNTIME, check_runtime, load_config
 
 SAMPLE_COLS = ("ddgamma5", "alpha2", "dalpha2", "gamma5", "dgamma5")
 PUBLISH_PERIOD_S = 0.005  # s between wake-ups: 10 samples at a time at 2 kHz
 TWO_PI = 2.0 * np.pi
+
+
+def to_cycle_boundary(runner: Runner, chunk: float) -> float:
+    """How long to advance next so that a run of such advances ends a few steps past the
+    camshaft's next tachometer instant (alpha2 = 2 pi k): a chunk while far, half the
+    estimated rest when near (the speed swings +-15 % within a cycle), then the rest and 4
+    steps. The instant always falls inside an advance, never on its first step (the runner
+    cuts cycles within an advance's rows); one too close to call waits for the next cycle."""
+    sim = runner.sim
+    a2, da2 = float(sim.q[1]), max(float(sim.v[1]), 1e-3)
+    steps = ((np.floor(a2 / TWO_PI) + 1.0) * TWO_PI - a2) / (da2 * sim.dt)
+    if steps * sim.dt > 2.0 * chunk or steps < 3.0:
+        return chunk
+    if steps > 40.0:
+        return 0.5 * steps * sim.dt
+    return (steps + 4.0) * sim.dt
+
+
+def switch_machine(runner: Runner, m: Machine) -> None:
+    """Run machine m (its file's effects applied) from the runner's present state: positions,
+    velocities, drive phase, speed and ramp carry on, so the signals continue; only the
+    parameters, the hooks, the cam table and the step change. Call it at a cycle boundary."""
+    sim, old = runner.sim, runner.sim.p
+    m2, p, tab = effects.apply(m, runner.rpm, effects.from_machine(m))
+    p = p.copy()
+    for i in (d.OMEGA, d.A0, d.OMEGA_DOT):
+        p[i] = old[i]
+    sim.p = p
+    sim.tab = d.cam_coefficients(tab)
+    sim.dt = 1.0 / (STEPS_PER_PERIOD * highest_frequency(m2))
+    runner.m = m2
 
 
 class SimNode(Node):
@@ -59,6 +98,9 @@ class SimNode(Node):
         P("speed_ramp_rpm_per_s", 200.0, startup("rpm/s, the drive's ramp", 1.0, 1e5))
         P("params_node", "ked_params", ParameterDescriptor(
             description="owner of the runtime parameters (relative: in this node's namespace)",
+            read_only=True))
+        P("follow_adopted_machine", False, ParameterDescriptor(
+            description="run each machine the comparator adopts (comparator/adopted_machine)",
             read_only=True))
         g = self.get_parameter
         self.machine = machine_parameter(self)
@@ -101,6 +143,14 @@ class SimNode(Node):
         self._published = 0
         self.cycles_published = 0
 
+        # (machine, where from, machine_config value): run from the next cycle boundary
+        self._pending: tuple[Machine, str, str | None] | None = None
+        self.machine_source = str(g("machine_config").value) or "(nominal)"
+        self.machine_switches = 0
+        if g("follow_adopted_machine").value:
+            latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+            self.create_subscription(String, "comparator/adopted_machine", self._on_adopted,
+                                     latched)
         self.create_subscription(ParameterEvent, "/parameter_events", self._on_param_event, 50)
         self._get_client = self.create_client(GetParameters, f"{self.params_node}/get_parameters")
         self._fetched = False
@@ -123,9 +173,13 @@ class SimNode(Node):
         if self._fetched or not self._get_client.service_is_ready():
             return
         self._fetched = True
-        fut = self._get_client.call_async(GetParameters.Request(names=list(RUNTIME)))
+        names = [*RUNTIME, "machine_config"]
+        fut = self._get_client.call_async(GetParameters.Request(names=names))
         fut.add_done_callback(lambda f: self._apply(
-            zip(RUNTIME, [parameter_value_to_python(v) for v in f.result().values], strict=True))
+            (n, v) for n, v in zip(names, [parameter_value_to_python(v) for v in
+                                            f.result().values], strict=True)
+            # a machine of the owner's that is not this twin's start-up one
+            if n != "machine_config" or (v and v != self.get_parameter(n).value))
             if f.result() else None)
 
     def _on_param_event(self, ev: ParameterEvent) -> None:
@@ -134,8 +188,31 @@ class SimNode(Node):
         self._apply((p.name, parameter_value_to_python(p.value))
                     for p in list(ev.new_parameters) + list(ev.changed_parameters))
 
+    def _on_adopted(self, msg: String) -> None:
+        import yaml
+
+        try:
+            m = machine_from_dict(yaml.safe_load(msg.data))
+        except (ConfigError, yaml.YAMLError) as e:
+            self.get_logger().warning(f"ignored an adopted machine that does not load: {e}")
+            return
+        self._switch_to(m, "comparator/adopted_machine")
+
+    def _switch_to(self, m: Machine, source: str, config: str | None = None) -> None:
+        """Run machine m from the next cycle boundary on (a later request replaces it);
+        config: the machine_config value it came from, if any."""
+        self._pending = (m, source, config)
+        self.get_logger().info(f"machine {source}: switching at the next cycle boundary")
+
     def _apply(self, items) -> None:
         for name, value in items:
+            if name == "machine_config":
+                m, why = load_config(value)
+                if m is None:  # ked_params refuses these; the sim keeps its machine
+                    self.get_logger().warning(f"ignored machine_config={value!r}: {why}")
+                else:
+                    self._switch_to(m, f"machine_config {value or '(nominal)'}", value)
+                continue
             if name not in RUNTIME:
                 continue
             why = check_runtime(name, value)
@@ -158,7 +235,9 @@ class SimNode(Node):
     def _compute_ahead(self, until: float) -> None:
         while self.runner.t < until:
             w0 = time.perf_counter()
-            rows, cycles = self.runner.advance(self.chunk)
+            step = self.chunk if self._pending is None else to_cycle_boundary(self.runner,
+                                                                              self.chunk)
+            rows, cycles = self.runner.advance(step)
             t = rows[:, 0]
             k1 = int(np.floor(t[-1] * self.fs))
             ks = np.arange(self._next_sample, k1 + 1)
@@ -166,14 +245,33 @@ class SimNode(Node):
             vals = np.column_stack([np.interp(ts, t, rows[:, C[c]]) for c in SAMPLE_COLS])
             self._next_sample = k1 + 1
             self._samples.append((ts, vals))
-            for tc in self.runner.tacho_instants(rows):
+            tachos = self.runner.tacho_instants(rows)
+            for tc in tachos:
                 self._events.append((tc, "tacho", None))
             settled = abs(self.runner.sim.p[d.OMEGA] - self.runner.target_omega) < 1e-9
             for cyc in cycles:
                 per = cyc.per_angle(self.n_cycle)
                 self.watch.feed(per["rocker_accel"], per["camshaft_speed_rpm"], settled)
                 self._events.append((cyc.t1, "cycle", per))
+            if self._pending is not None and len(tachos):  # just past a tachometer instant
+                self._switch_now(*self._pending)
+                self._pending = None
             self._compute_wall += time.perf_counter() - w0
+
+    def _switch_now(self, m: Machine, source: str, config: str | None) -> None:
+        switch_machine(self.runner, m)
+        self.machine = m
+        self.watch = BranchWatch(m, self.n_cycle)
+        self.machine_switches += 1
+        self.machine_source = source
+        J2 = float(self.runner.sim.p[d.J2])
+        if self.get_parameter("flywheel_inertia").value != J2:
+            set_own(self, "flywheel_inertia", J2)
+        if config is not None and config != self.get_parameter("machine_config").value:
+            set_own(self, "machine_config", config)  # shows the file this twin runs
+        names = [e["name"] for e in m.extra.get("effects") or []]
+        self.get_logger().info(f"machine switched at t={self.runner.t:.3f} s ({source}): "
+                               f"effects {', '.join(names) or 'none'}")
 
     def _tick(self) -> None:
         now = self._now()
@@ -228,7 +326,9 @@ class SimNode(Node):
             "compute_real_time_factor": rtf, "publish_lag_max_ms": 1e3 * lag,
             "publish_lag_mean_ms": 1e3 * float(late.mean()), "model_time_s": rel,
             "camshaft_speed_rpm": self.runner.rpm, "target_speed_rpm": target,
-            "flywheel_inertia": J2, "samples_published": self._published, **st.values},
+            "flywheel_inertia": J2, "samples_published": self._published,
+            "machine": self.machine_source, "machine_switches": self.machine_switches,
+            **st.values},
             self.get_clock().now().to_msg()))
 
 

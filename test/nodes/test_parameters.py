@@ -23,8 +23,10 @@ from .test_param_sim import value as scalar_value
 
 pytestmark = pytest.mark.ros
 NODES = {"ked_params": ParamNode, "ked_comparator": ComparatorNode, "ked_sim": SimNode}
-RUNTIME = {"ked_params": {"camshaft_speed_rpm", "flywheel_inertia"},
-           "ked_comparator": {"warn_nrmse", "error_nrmse", "augmented_config_path"},
+RUNTIME = {"ked_params": {"camshaft_speed_rpm", "flywheel_inertia", "machine_config"},
+           "ked_comparator": {"warn_nrmse", "error_nrmse", "augmented_config_path",
+                              "auto_close_loop", "auto_window_cycles", "auto_hysteresis",
+                              "auto_min_interval_s", "auto_min_improvement"},
            "ked_sim": {"camshaft_speed_rpm", "flywheel_inertia"}}
 OWNED_ELSEWHERE = {"ked_sim": {"camshaft_speed_rpm", "flywheel_inertia"}}  # by /ked_params
 ROS_OWN = {"use_sim_time", "start_type_description_service"}  # rclpy's, not ours
@@ -61,7 +63,28 @@ def bad_values(d) -> list:
                 True, [1.0, 2.0]]
     if d.type == ParameterType.PARAMETER_STRING:
         return [3.0, True, "/no/such/directory/machine.yaml"]
+    if d.type == ParameterType.PARAMETER_INTEGER and d.integer_range:
+        r = d.integer_range[0]
+        return [r.to_value + 1, r.from_value - 1, 2.5, "x", True]
+    if d.type == ParameterType.PARAMETER_BOOL:
+        return ["x", 1, 1.0]
     return ["x"]
+
+
+def good_value(name: str, d, before, tmp_path):
+    """A value the runtime parameter must take (an integer for a double, as the CLI sends)."""
+    if d.type == ParameterType.PARAMETER_DOUBLE:
+        rng = d.floating_point_range[0]
+        return 0 if name == "warn_nrmse" else int(
+            min(max(round(before), math.floor(rng.from_value) + 1), rng.to_value))
+    if d.type == ParameterType.PARAMETER_INTEGER:
+        return int(d.integer_range[0].from_value)
+    if d.type == ParameterType.PARAMETER_BOOL:
+        return not before
+    if name == "machine_config":  # a machine file that loads
+        from ked_twin.model.machine import DEFAULT_CONFIG
+        return str(DEFAULT_CONFIG)
+    return str(tmp_path / "augmented.yaml")
 
 
 @pytest.mark.parametrize("node_name", list(NODES))
@@ -87,18 +110,12 @@ def test_every_parameter_refuses_bad_values_with_a_reason(node_name, tmp_path):
                         assert "owned by /ked_params" in r.reason, r.reason
                 if d.read_only or name in elsewhere:
                     continue
-                if d.type == ParameterType.PARAMETER_DOUBLE:  # an integer, as the CLI sends
-                    rng = d.floating_point_range[0]
-                    good = int(min(max(round(before), math.floor(rng.from_value) + 1),
-                                   rng.to_value))
-                    if name == "warn_nrmse":
-                        good = 0
-                    r = ctl.set(name, good)
-                    assert r.successful, (name, good, r.reason)
-                    assert ctl.get(name) == float(good)
-                else:
-                    r = ctl.set(name, str(tmp_path / "augmented.yaml"))
-                    assert r.successful, r.reason
+                good = good_value(name, d, before, tmp_path)
+                r = ctl.set(name, good)
+                assert r.successful, (name, good, r.reason)
+                assert ctl.get(name) == good
+                if d.type == ParameterType.PARAMETER_DOUBLE:
+                    assert isinstance(ctl.get(name), float)
             if node_name == "ked_comparator":
                 assert ctl.set("error_nrmse", 0.3).successful
                 assert ctl.set("warn_nrmse", 0.25).successful
