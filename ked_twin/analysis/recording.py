@@ -54,6 +54,7 @@ class Recording:
 
 PROGRESS_S = 2.0  # s of reading before the first progress line, and between lines
 MAX_RPM = 600.0   # the machine's top speed (param_node's range): beyond it, no camshaft runs
+OVERSPEED = 1.05  # a drive at its top speed reads a little above it; twice it is no overspeed
 STORAGE_SUFFIXES = (".mcap", ".db3")
 
 
@@ -316,7 +317,7 @@ def _one_pulse_per_rev(rec: Recording) -> None:
                  and float(np.mean(np.abs(L[0::2] / even - 1.0) < 0.1)) >= 0.8
                  and float(np.mean(np.abs(L[1::2] / odd - 1.0) < 0.1)) >= 0.8)
     rpm = 60.0 / float(np.median(L))
-    fast = rpm > MAX_RPM >= rpm / 2
+    fast = rpm > OVERSPEED * MAX_RPM >= rpm / 2
     shapes = _every_other_repeats(rec.t, rec.a_t, tp)
     if not (alternate or fast or shapes):
         return

@@ -15,7 +15,7 @@ from ked_twin.plant.bagio import write_bag
 from ked_twin.plant.plant import PlantConfig, simulate
 from ked_twin.plant.spec import load as load_plant
 
-from .effect_cases import draw_case, parameters_off
+from .effect_cases import PAIRS, draw_case, draw_pair, parameters_off
 
 # parameters and speeds are drawn from it (the shipped bags use others); KED_TWIN_SEED picks
 # another, bench/identification_rates.py gives the pass rate over several
@@ -46,6 +46,23 @@ def test_effect_is_found_and_fitted(tmp_path, name):
     assert not [c for c in r["candidates"] if "error" in c], r["candidates"]  # no fitter raised
 
 
+@pytest.mark.slow
+def test_two_effects_at_once_are_both_found_and_fitted(tmp_path):
+    """A play and the unbalance that rattles it, drawn from the seed (a worn machine rarely
+    has one fault; the shared recordings' S06 is one such): both named, each parameter fitted,
+    the error at the floor. bench/identification_rates.py --pairs runs every pair of PAIRS."""
+    rng = np.random.default_rng(SEED * 1000 + PAIRS.index(("cam_backlash", "rocker_unbalance")))
+    effects, rpm = draw_pair(PAIRS.index(("cam_backlash", "rocker_unbalance")), rng)
+    rec = simulate(PlantConfig(rpm=rpm, cycles=10, noise_rel=0.003,
+                               seed=int(rng.integers(1_000_000))), list(effects))
+    r = run(tmp_path, rec)
+    found = {e["name"]: e for e in r["effects"]}
+    assert sorted(found) == sorted(e.name for e in effects), (effects, r["effects"])
+    for e in effects:
+        assert not parameters_off(e, found[e.name]), (e, found[e.name])
+    assert r["error_after"]["nrmse"] < 0.1 * r["error_before"]["nrmse"], r["error_after"]
+
+
 def test_nominal_recording_names_nothing(tmp_path):
     rec = simulate(PlantConfig(rpm=187.3, cycles=10, seed=5))
     r = run(tmp_path, rec)
@@ -55,6 +72,15 @@ def test_nominal_recording_names_nothing(tmp_path):
     assert r["error_after"] == r["error_before"]
     assert r["speed_rpm"] == pytest.approx(187.3, rel=2e-3)  # found from the tachometer alone
     assert r["cycles"]["fitted"] >= 1 and r["cycles"]["evaluated"] >= 1
+
+
+@pytest.mark.parametrize("rpm", [550.0, 600.0])
+def test_nominal_recording_at_the_top_speeds_names_nothing(tmp_path, rpm):
+    """Outside the range MODEL.md's checks cover, a nominal machine is still nominal, and the
+    report says the speed is outside the checked range."""
+    r = run(tmp_path, simulate(PlantConfig(rpm=rpm, cycles=8, seed=int(rpm))))
+    assert r["effects"] == [], (r["effects"], r["reason"])
+    assert any("outside" in n for n in r["notes"]), r["notes"]
 
 
 def test_effect_outside_the_list_is_described_not_forced(tmp_path):
