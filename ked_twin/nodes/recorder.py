@@ -8,6 +8,7 @@ from pathlib import Path
 
 from rclpy.node import Node
 
+from ..plant.bagio import stamp_distro
 from ._cli import parser_for, run_node
 from .bag_player import message_class
 from .messages import sensor_qos
@@ -49,6 +50,7 @@ class RecorderNode(Node):
 
     def destroy_node(self) -> None:
         self.writer.close()
+        stamp_distro(self.writer.path)
         super().destroy_node()
 
 

@@ -100,9 +100,10 @@ def write_bag(rec: Samples, path: str | Path, storage: str = "mcap",
     plugin = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}[storage]
     path = Path(path)
     tpl, off = imu_template(ts)
+    qos = [sensor_qos()]
     with Writer(path, version=9, storage_plugin=plugin) as w:
-        ca = w.add_connection(ACCEL_TOPIC, ACCEL_TYPE, typestore=ts)
-        ct = w.add_connection(TACHO_TOPIC, TACHO_TYPE, typestore=ts)
+        ca = w.add_connection(ACCEL_TOPIC, ACCEL_TYPE, typestore=ts, offered_qos_profiles=qos)
+        ct = w.add_connection(TACHO_TOPIC, TACHO_TYPE, typestore=ts, offered_qos_profiles=qos)
         log_t = np.sort(rec.t) if keep_order else rec.t
         events = [(lt, 0, i) for i, lt in enumerate(log_t)] + [(t, 1, i) for i, t in
                                                                enumerate(rec.tacho)]
@@ -117,4 +118,30 @@ def write_bag(rec: Samples, path: str | Path, storage: str = "mcap",
                 w.write(ca, ns, bytes(tpl))
             else:
                 w.write(ct, ns, tacho_cdr(ts, t, t))
+    stamp_distro(path)
     return path
+
+
+def sensor_qos():
+    """What a DAQ driver offers (rclpy's qos_profile_sensor_data): best effort, keep last 5,
+    volatile; recorded so that `ros2 bag play` offers the same, not its defaults."""
+    from rosbags.interfaces import (
+        Qos,
+        QosDurability,
+        QosHistory,
+        QosLiveliness,
+        QosReliability,
+        QosTime,
+    )
+
+    never = QosTime(0x7FFFFFFF, 0xFFFFFFFF)  # rmw's "infinite", as ros2 bag writes it
+    return Qos(QosHistory.KEEP_LAST, 5, QosReliability.BEST_EFFORT, QosDurability.VOLATILE,
+               never, never, QosLiveliness.AUTOMATIC, never, False)
+
+
+def stamp_distro(path: Path, distro: str = "jazzy") -> None:
+    """Say in metadata.yaml which ROS distribution the messages are (rosbags writes its own
+    name there): the definitions written are Jazzy's (Stores.ROS2_JAZZY)."""
+    meta = Path(path) / "metadata.yaml"
+    text = meta.read_text()
+    meta.write_text(text.replace("ros_distro: rosbags", f"ros_distro: {distro}", 1))

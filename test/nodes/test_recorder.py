@@ -27,6 +27,7 @@ def test_records_the_twin(tmp_path):
     assert counts["/twin/rocker/accel"] > 1000 and counts["/twin/cycle"] >= 2
     assert counts["/twin/camshaft/tacho"] >= 2
     assert msg.orientation_covariance[0] == -1.0  # the accelerometer convention of INTERFACE.md
+    assert "ros_distro: jazzy" in (out / "metadata.yaml").read_text()
 
 
 def test_refuses_an_existing_directory(tmp_path):

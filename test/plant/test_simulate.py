@@ -32,6 +32,15 @@ def test_recording_holds_whole_cycles_at_its_speed(tmp_path):
     t, a, tacho = read_bag(write_bag(rec, tmp_path / "bag"))
     assert t.size == rec.t.size and tacho.size == rec.tacho.size
     assert np.allclose(a, rec.a_t) and np.allclose(tacho, rec.tacho, rtol=0, atol=2e-9)
+    # what ros2 bag play reads to offer the recorded QoS and to know the distribution
+    from rosbags.interfaces import QosReliability
+    from rosbags.rosbag2 import Reader
+
+    with Reader(tmp_path / "bag") as r:
+        assert r.ros_distro == "jazzy"
+        for c in r.connections:
+            (q,) = c.ext.offered_qos_profiles
+            assert q.reliability == QosReliability.BEST_EFFORT and q.depth == 5
 
 
 def test_seed_and_effect_forms():
