@@ -64,6 +64,8 @@ class Runner:
         self.ramp = ramp_rpm_s * TWO_PI / 60.0
         self._cycle_rows: list[np.ndarray] = []
         self._cycle_t0: float | None = None
+        self._last: np.ndarray | None = None   # the previous advance's last row
+        self._prev: np.ndarray | None = None   # the row before the last advance's first
 
     @property
     def rpm(self) -> float:
@@ -99,14 +101,19 @@ class Runner:
         p[d.OMEGA] = om + acc * span
         p[d.OMEGA_DOT] = 0.0
         self.t += span
+        self._prev, self._last = self._last, rows[-1].copy()
         return rows, self._cut(rows)
 
-    @staticmethod
-    def _crossings(rows: np.ndarray) -> list[tuple[int, float]]:
-        """(row index before, instant) of each alpha2 crossing of 2*pi*k in these rows."""
-        a2 = rows[:, C["alpha2"]]
+    def _crossings(self, rows: np.ndarray) -> list[tuple[int, float]]:
+        """(row index before, instant) of each alpha2 crossing of 2*pi*k in these rows, and
+        between the previous advance's last row and their first (index -1): a pulse that
+        falls between two advances is not lost."""
+        both = rows if self._prev is None else np.vstack([self._prev, rows])
+        a2 = both[:, C["alpha2"]]
         k = np.floor(a2 / TWO_PI)
-        return [(int(i), float(np.interp(k[i + 1] * TWO_PI, a2[i:i + 2], rows[i:i + 2, 0])))
+        shift = 0 if self._prev is None else 1
+        return [(int(i) - shift,
+                 float(np.interp(k[i + 1] * TWO_PI, a2[i:i + 2], both[i:i + 2, 0])))
                 for i in np.nonzero(np.diff(k) > 0)[0]]
 
     def _cut(self, rows: np.ndarray) -> list[CycleRecord]:
@@ -124,5 +131,6 @@ class Runner:
         return out
 
     def tacho_instants(self, rows: np.ndarray) -> np.ndarray:
-        """Instants (s) in these rows where alpha2 crosses 2*pi*k."""
+        """Instants (s) where alpha2 crosses 2*pi*k in rows, the last advance's (from the
+        previous advance's last row on)."""
         return np.array([tc for _, tc in self._crossings(rows)])

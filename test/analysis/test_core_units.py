@@ -366,3 +366,20 @@ def test_runner_rejects_bad_speeds():
     for bad in (0.0, -10.0, math.nan, math.inf):
         with pytest.raises(ValueError):
             r.set_speed(bad)
+
+
+def test_runner_loses_no_pulse_between_chunks():
+    """A tachometer instant between one advance's last row and the next one's first is found
+    (chunks of one step each put every pulse there), at the instant one long run finds."""
+    whole = Runner(M, 400.0)
+    rows, cycles = whole.advance(0.31)
+    expected = whole.tacho_instants(rows)
+    assert expected.size == 2 and len(cycles) == 1
+    stepped = Runner(M, 400.0)
+    found, done = [], []
+    for _ in range(rows.shape[0]):
+        r, c = stepped.advance(stepped.sim.dt)
+        found += list(stepped.tacho_instants(r))
+        done += c
+    np.testing.assert_allclose(found, expected, rtol=0, atol=0.01 * whole.sim.dt)
+    assert len(done) == 1 and done[0].rows.shape[0] == cycles[0].rows.shape[0]
