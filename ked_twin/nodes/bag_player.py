@@ -42,6 +42,9 @@ def _interface_packages() -> set[str]:
     return found
 
 
+# what the live nodes publish about themselves: a recording's copy replayed would speak for them
+# (old OKs under a live status name, parameter changes in the owner's name)
+SYSTEM_TOPICS = frozenset({"/diagnostics", "/parameter_events", "/rosout"})
 GLOBAL_TOPICS = frozenset({"/clock", "/diagnostics", "/parameter_events", "/rosout", "/tf",
                            "/tf_static"})
 
@@ -67,8 +70,10 @@ def message_class(msgtype: str):
         raise BagError(f"message type {msgtype!r} is not available here") from None
 
 
-def open_bag(path: Path, topics: list[str] | None):
-    """(reader, connections to play) of a rosbag2 directory; BagError if unusable."""
+def open_bag(path: Path, topics: list[str] | None, system: bool = True):
+    """(reader, connections to play) of a rosbag2 directory; BagError if unusable.
+
+    system False: without SYSTEM_TOPICS, unless topics names them."""
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
@@ -80,7 +85,8 @@ def open_bag(path: Path, topics: list[str] | None):
     except Exception as e:
         first = str(e).splitlines()[0] if str(e) else type(e).__name__
         raise BagError(f"{path}: cannot read bag ({first})") from None
-    conns = [c for c in reader.connections if not topics or c.topic in topics]
+    conns = [c for c in reader.connections if (c.topic in topics if topics else
+                                                 system or c.topic not in SYSTEM_TOPICS)]
     if not conns:
         reader.close()
         raise BagError(f"{path}: none of the topics {topics} is in the bag")
@@ -91,7 +97,8 @@ class PlayerNode(Node):
     def __init__(self, bag: str, rate: float = 1.0, loop: bool = False,
                  start_offset: float = 0.0, topics: list[str] | None = None,
                  remap: dict[str, str] | None = None, clock: bool = False,
-                 exit_when_done: bool = True, wait_for_subscribers: float = 0.0):
+                 exit_when_done: bool = True, wait_for_subscribers: float = 0.0,
+                 include_system_topics: bool = False):
         super().__init__("ked_player")
         if not rate > 0:
             raise BagError(f"--rate must be > 0, got {rate}")
@@ -99,8 +106,15 @@ class PlayerNode(Node):
         self.rate, self.loop, self.offset = rate, loop, start_offset
         self.topics = topics
         self.remap = remap or {}
-        reader, conns = open_bag(self.path, topics)
+        self.system = include_system_topics
+        reader, conns = open_bag(self.path, topics, self.system)
+        left_out = sorted({c.topic for c in reader.connections} - {c.topic for c in conns}
+                          & SYSTEM_TOPICS)
         reader.close()
+        if left_out:
+            self.get_logger().info(
+                f"left out {', '.join(left_out)}: recorded from other nodes, they would speak "
+                f"for the live ones (--include-system-topics plays them)")
         qos = QoSProfile(depth=1000)
         self.pubs = {c.id: self.create_publisher(message_class(c.msgtype),
                                                  relative(self.remap.get(c.topic, c.topic)), qos)
@@ -151,7 +165,7 @@ class PlayerNode(Node):
             self.done.set()
 
     def _play_once(self) -> None:
-        reader, conns = open_bag(self.path, self.topics)
+        reader, conns = open_bag(self.path, self.topics, self.system)
         try:
             first = None
             wall0 = time.monotonic()
@@ -201,6 +215,9 @@ def main(args: list[str] | None = None) -> None:
     parser.add_argument("--topics", nargs="+", help="only these topics")
     parser.add_argument("--remap", nargs="+", default=[], help="FROM:=TO topic renames")
     parser.add_argument("--clock", action="store_true", help="publish /clock")
+    parser.add_argument("--include-system-topics", action="store_true",
+                        help="also play /diagnostics, /parameter_events, /rosout (left out: "
+                             "they would speak for the live nodes)")
     parser.add_argument("--wait-for-subscribers", type=float, default=0.0, metavar="S",
                         help="wait up to S s for a subscriber on every topic before playing")
 
@@ -208,7 +225,8 @@ def main(args: list[str] | None = None) -> None:
         try:
             return PlayerNode(ns.bag, ns.rate, ns.loop, ns.start_offset, ns.topics,
                               _parse_remap(ns.remap), ns.clock,
-                              wait_for_subscribers=ns.wait_for_subscribers)
+                              wait_for_subscribers=ns.wait_for_subscribers,
+                              include_system_topics=ns.include_system_topics)
         except BagError as e:
             print(f"bag_player: {e}", file=sys.stderr)
             raise SystemExit(2) from None

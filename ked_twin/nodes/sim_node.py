@@ -154,6 +154,10 @@ class SimNode(Node):
         self.create_subscription(ParameterEvent, "/parameter_events", self._on_param_event, 50)
         self._get_client = self.create_client(GetParameters, f"{self.params_node}/get_parameters")
         self._fetched = False
+        self._asking = False
+        self._ask_again: set[str] = set()
+        self._claims: dict[str, object] = {}  # name -> value an event said params_node set
+        self._owner_values: dict[str, object] = {}  # what params_node held when last asked
         self.create_timer(float(g("publish_period_s").value), self._tick)
         self.create_timer(1.0, self._diagnose)
         self.create_timer(0.2, self._fetch_params)
@@ -173,20 +177,55 @@ class SimNode(Node):
         if self._fetched or not self._get_client.service_is_ready():
             return
         self._fetched = True
-        names = [*RUNTIME, "machine_config"]
+        self._ask_owner([*RUNTIME, "machine_config"])
+
+    def _ask_owner(self, names: list[str]) -> None:
+        """Get names from params_node and run what it holds (one request at a time; names
+        asked for meanwhile go in the next one)."""
+        if self._asking:
+            self._ask_again.update(names)
+            return
+        self._asking = True
         fut = self._get_client.call_async(GetParameters.Request(names=names))
-        fut.add_done_callback(lambda f: self._apply(
-            (n, v) for n, v in zip(names, [parameter_value_to_python(v) for v in
-                                            f.result().values], strict=True)
-            # a machine of the owner's that is not this twin's start-up one
-            if n != "machine_config" or (v and v != self.get_parameter(n).value))
-            if f.result() else None)
+        fut.add_done_callback(lambda f: self._owner_answered(names, f.result()))
+
+    def _owner_answered(self, names: list[str], res) -> None:
+        self._asking = False
+        if res is not None and len(res.values) == len(names):
+            held = {n: parameter_value_to_python(v) for n, v in zip(names, res.values,
+                                                                     strict=True)}
+            for n, v in held.items():
+                claim = self._claims.pop(n, None)
+                if claim is not None and claim != v and n not in self._ask_again:
+                    self.get_logger().warning(
+                        f"ignored /parameter_events saying {self.params_node} set {n}={claim!r}: "
+                        f"it holds {v!r} (a replayed recording?)", throttle_duration_sec=10.0)
+            mc = held.get("machine_config")
+            # the first answer: only a machine of the owner's that is not the start-up one
+            if mc is not None and "machine_config" not in self._owner_values and \
+                    (not mc or mc == self.get_parameter("machine_config").value):
+                self._owner_values["machine_config"] = mc
+            self._apply((n, v) for n, v in held.items() if v != self._owner_values.get(n))
+            self._owner_values.update(held)
+        if self._ask_again:
+            again, self._ask_again = sorted(self._ask_again), set()
+            self._ask_owner(again)
 
     def _on_param_event(self, ev: ParameterEvent) -> None:
+        """An event naming params_node is a hint, not a value: anyone can publish one (a bag
+        recorded with -a replayed); the values run are what params_node answers."""
         if ev.node != self.params_node:
             return
-        self._apply((p.name, parameter_value_to_python(p.value))
-                    for p in list(ev.new_parameters) + list(ev.changed_parameters))
+        claims = {p.name: parameter_value_to_python(p.value)
+                  for p in list(ev.new_parameters) + list(ev.changed_parameters)
+                  if p.name in RUNTIME or p.name == "machine_config"}
+        if claims and self._get_client.service_is_ready():
+            self._claims.update(claims)
+            self._ask_owner(sorted(claims))
+        elif claims:
+            self.get_logger().warning(
+                f"ignored /parameter_events for {self.params_node}: it does not answer",
+                throttle_duration_sec=10.0)
 
     def _on_adopted(self, msg: String) -> None:
         import yaml

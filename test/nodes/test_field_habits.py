@@ -1,0 +1,99 @@
+"""Field recordings and field habits (issue 13, the node side): what `ros2 bag record -a`, real
+DAQs and real command lines give the player, the sim and the comparator."""
+
+from __future__ import annotations
+
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rcl_interfaces.msg import Parameter as ParamMsg
+from rcl_interfaces.msg import ParameterEvent, ParameterType, ParameterValue
+from rclpy.node import Node
+from rclpy.serialization import serialize_message
+
+from ked_twin.nodes.param_node import ParamNode
+from ked_twin.nodes.sim_node import SimNode
+from ked_twin.plant.plant import PlantConfig, simulate
+from test.analysis.bad_bags import write_field
+
+from .rosutil import ros_context, spinning, wait_for
+from .test_replay import PLAYER, play
+
+pytestmark = pytest.mark.ros
+
+
+def recorded_with_a(path: Path) -> Path:
+    """A machine recorded with `ros2 bag record -a`: beside the sensors, ked_params' change of
+    camshaft_speed_rpm to 550 and the comparator's OKs of the day."""
+    ev = ParameterEvent(node="/ked_params", changed_parameters=[ParamMsg(
+        name="camshaft_speed_rpm", value=ParameterValue(
+            type=ParameterType.PARAMETER_DOUBLE, double_value=550.0))])
+    diag = DiagnosticArray(status=[DiagnosticStatus(
+        level=DiagnosticStatus.OK, name="ked_comparator", message="replayed OK")])
+    rec = simulate(PlantConfig(rpm=240.0, cycles=8, seed=31))
+    return write_field(rec, path, extra=(
+        ("/parameter_events", "rcl_interfaces/msg/ParameterEvent", None, serialize_message(ev)),
+        ("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", None, serialize_message(diag))))
+
+
+class BusProbe(Node):
+    """What reaches /diagnostics and /parameter_events."""
+
+    def __init__(self) -> None:
+        super().__init__("bus_probe")
+        self.diags: list[DiagnosticStatus] = []
+        self.events: list[ParameterEvent] = []
+        self.create_subscription(DiagnosticArray, "/diagnostics",
+                                 lambda m: self.diags.extend(m.status), 100)
+        self.create_subscription(ParameterEvent, "/parameter_events", self.events.append, 100)
+
+    def replayed_oks(self) -> list[DiagnosticStatus]:
+        return [s for s in self.diags if s.message == "replayed OK"]
+
+    def claims_550(self) -> list[ParameterEvent]:
+        return [e for e in self.events if e.node == "/ked_params" and any(
+            p.value.double_value == 550.0 for p in e.changed_parameters)]
+
+
+def stop(proc: subprocess.Popen) -> str:
+    if proc.poll() is None:
+        proc.kill()
+    _out, err = proc.communicate(timeout=10)
+    assert "Traceback" not in err, err
+    return err
+
+
+@pytest.mark.parametrize("system", [False, True])
+def test_a_replay_does_not_speak_for_live_nodes(tmp_path, system):
+    """Left out by default (said once); played when asked, the sim still takes its speed only
+    from its own ked_params, which holds 160."""
+    bag = recorded_with_a(tmp_path / "record_a")
+    with ros_context():
+        params, sim, probe = ParamNode(), SimNode(), BusProbe()
+        taken: list[float] = []
+        orig = sim.runner.set_speed
+        sim.runner.set_speed = lambda v: (taken.append(v), orig(v))
+        with spinning(params, sim, probe):
+            wait_for(lambda: sim._fetched and taken, 10, "the sim to reach ked_params")
+            args = ["--loop", "--wait-for-subscribers", "0"]
+            proc = play(bag, *args, *(["--include-system-topics"] if system else []))
+            try:
+                time.sleep(5.0)  # two loops of the bag
+                assert proc.poll() is None
+            finally:
+                err = stop(proc)
+            if system:  # what the sim was offered: the recording's events and OKs
+                assert probe.claims_550() and probe.replayed_oks()
+            else:
+                assert not probe.claims_550() and not probe.replayed_oks()
+                assert err.count("left out /diagnostics, /parameter_events") == 1, err
+            assert 550.0 not in taken
+            assert sim.get_parameter("camshaft_speed_rpm").value == 160.0
+            assert params.get_parameter("camshaft_speed_rpm").value == 160.0
+
+
+def run_player(*args: str, timeout: float = 30.0) -> subprocess.CompletedProcess:
+    return subprocess.run([*PLAYER, *args], capture_output=True, text=True, timeout=timeout)
