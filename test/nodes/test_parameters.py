@@ -6,6 +6,7 @@ nodes themselves (ListParameters, DescribeParameters), so a new parameter is cov
 from __future__ import annotations
 
 import math
+import time
 
 import pytest
 from rcl_interfaces.msg import Parameter as ParamMsg
@@ -125,22 +126,28 @@ def test_every_parameter_refuses_bad_values_with_a_reason(node_name, tmp_path):
 
 
 def test_sim_ignores_a_stray_bad_parameter_event():
-    """A rogue publisher on /parameter_events posing as ked_params: the sim keeps its values."""
+    """A rogue publisher on /parameter_events posing as ked_params: the sim keeps its values,
+    bad or good ones alike (it runs what ked_params holds), and takes a set on ked_params."""
+    import rclpy.parameter
+
     with ros_context():
-        sim, rogue = SimNode(), Node("rogue")
+        params, sim, rogue = ParamNode(), SimNode(), Node("rogue")
         pub = rogue.create_publisher(ParameterEvent, "/parameter_events", 10)
-        with spinning(sim, rogue):
-            wait_for(lambda: pub.get_subscription_count() > 0, 10, "the sim's subscription")
+        with spinning(params, sim, rogue):
+            wait_for(lambda: pub.get_subscription_count() > 0 and sim._fetched, 10,
+                     "the sim's subscription")
             rpm0, j0 = sim.runner.target_omega, float(sim.runner.sim.p[1])
             for name, v in (("camshaft_speed_rpm", math.nan), ("camshaft_speed_rpm", 1e6),
-                            ("flywheel_inertia", -1.0), ("flywheel_inertia", "heavy")):
+                            ("flywheel_inertia", -1.0), ("flywheel_inertia", "heavy"),
+                            ("camshaft_speed_rpm", 250.0)):
                 pub.publish(ParameterEvent(node="/ked_params", changed_parameters=[
                     ParamMsg(name=name, value=value(v))]))
-            pub.publish(ParameterEvent(node="/ked_params", changed_parameters=[
-                ParamMsg(name="camshaft_speed_rpm", value=value(250.0))]))
+            time.sleep(1.0)
+            assert sim.runner.target_omega == rpm0
+            assert float(sim.runner.sim.p[1]) == j0
+            params.set_parameters([rclpy.parameter.Parameter("camshaft_speed_rpm", value=250.0)])
             wait_for(lambda: sim.runner.target_omega == pytest.approx(250.0 * math.pi / 30), 10,
-                     "the good value after the bad ones")
-            assert rpm0 != sim.runner.target_omega
+                     "the value set on ked_params")
             assert float(sim.runner.sim.p[1]) == j0
 
 
