@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 import signal
 import sys
 from collections.abc import Callable, Iterable
@@ -15,12 +16,22 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     SetParametersResult,
 )
-from rclpy.exceptions import ParameterException
+from rclpy.exceptions import (
+    InvalidNamespaceException,
+    InvalidNodeNameException,
+    InvalidTopicNameException,
+    ParameterException,
+)
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
+
+try:
+    from rclpy._rclpy_pybind11 import RCLError
+except ImportError:  # pragma: no cover - another rclpy layout
+    RCLError = RuntimeError  # type: ignore[misc,assignment]
 
 from ..model.machine import ConfigError, Machine, load_machine
 
@@ -55,12 +66,20 @@ def run_node(make: Callable[[argparse.Namespace], Node], parser: argparse.Argume
     node's `exit_code`.
     """
     argv = sys.argv if args is None else args
-    ns = parser.parse_args(remove_ros_args(argv)[1:])
+    try:
+        ns = parser.parse_args(remove_ros_args(argv)[1:])
+    except RCLError as e:  # a missing or broken --params-file, a trailing -p: one line
+        print(f"{parser.prog}: {ros_args_error(e)}", file=sys.stderr)
+        return 2
     stop = _Stop()
     stop.install()
     # our handlers, not rclpy's: those re-raise SIGINT as KeyboardInterrupt wherever the main
     # thread happens to be (a second Ctrl-C in the middle of destroy_node)
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    except RCLError as e:
+        print(f"{parser.prog}: {ros_args_error(e)}", file=sys.stderr)
+        return 2
     node = None
     code = 0
     try:
@@ -74,10 +93,12 @@ def run_node(make: Callable[[argparse.Namespace], Node], parser: argparse.Argume
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except SystemExit as e:
-        code = int(e.code or 0) if not isinstance(e.code, str) else 2
-        if isinstance(e.code, str):
+        code = e.code if isinstance(e.code, int) else 0 if e.code is None else 2
+        if e.code is not None and not isinstance(e.code, int):
             print(e.code, file=sys.stderr)
-    except (ParameterException, StartupError) as e:  # a bad start-up value: one line, exit 2
+    except (ParameterException, StartupError, InvalidTopicNameException,
+            InvalidNamespaceException, InvalidNodeNameException) as e:
+        # a bad start-up value or name: one line, exit 2
         print(f"{parser.prog}: {str(e).splitlines()[0]}", file=sys.stderr)
         code = 2
     except Exception:
@@ -95,6 +116,12 @@ def run_node(make: Callable[[argparse.Namespace], Node], parser: argparse.Argume
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, signal.SIG_IGN)
     return code
+
+
+def ros_args_error(e: Exception) -> str:
+    """rcl's argument error as one line, without its source locations."""
+    text = " ".join(str(e).split())
+    return re.sub(r",? at /\S+:\d+", "", text).rstrip(" ,")
 
 
 class StartupError(Exception):

@@ -196,12 +196,62 @@ class PlayerNode(Node):
         super().destroy_node()
 
 
-def _parse_remap(items: list[str]) -> dict[str, str]:
+class UsageError(ValueError):
+    """A command line the player cannot take; one line, exit status 2."""
+
+
+def split_remaps(argv: list[str]) -> tuple[list[str], list[str]]:
+    """(argv without the --remap options, their FROM:=TO values), before rclpy sees argv:
+    rclpy takes any `A:=B` token for a ROS remapping and drops it. After --remap come the
+    tokens holding '=' (FROM:=TO; FROM=TO also), or one token without it (an error later)."""
+    rest: list[str] = []
+    remaps: list[str] = []
+    i = 0
+    while i < len(argv):
+        a = argv[i]
+        if a == "--ros-args":  # ROS's own arguments, to the next -- or the end
+            j = argv.index("--", i) if "--" in argv[i:] else len(argv)
+            rest += argv[i:j]
+            i = j
+            continue
+        if a.startswith("--remap="):
+            remaps.append(a.split("=", 1)[1])
+        elif a == "--remap":
+            n = 0
+            while i + 1 < len(argv) and not argv[i + 1].startswith("-") and (
+                    "=" in argv[i + 1] or n == 0):
+                i += 1
+                n += 1
+                remaps.append(argv[i])
+            if n == 0:
+                raise UsageError("--remap wants FROM:=TO, got nothing")
+        else:
+            rest.append(a)
+        i += 1
+    return rest, remaps
+
+
+def parse_remap(items: list[str]) -> dict[str, str]:
+    """{FROM: TO} of FROM:=TO (or FROM=TO) items; UsageError for one that is not two valid
+    topic names."""
+    from rclpy.exceptions import InvalidTopicNameException
+    from rclpy.validate_full_topic_name import validate_full_topic_name
+
     out = {}
     for it in items:
-        if ":=" not in it:
-            raise SystemExit(f"bag_player: --remap wants FROM:=TO, got {it!r}")
-        a, b = it.split(":=", 1)
+        sep = ":=" if ":=" in it else "=" if "=" in it else None
+        if sep is None:
+            raise UsageError(f"--remap wants FROM:=TO, got {it!r}")
+        a, b = it.split(sep, 1)
+        for name in (a, b):
+            try:
+                # as it resolves: relative names in a namespace, ~ in the node's
+                validate_full_topic_name("/" + name.removeprefix("~").lstrip("/")
+                                         if not name.startswith("/") else name)
+            except InvalidTopicNameException as e:
+                why = str(e).splitlines()[0].rstrip(":")
+                raise UsageError(f"--remap {it!r}: {name!r} is not a topic name ({why})") \
+                    from None
         out[a] = b
     return out
 
@@ -213,7 +263,8 @@ def main(args: list[str] | None = None) -> None:
     parser.add_argument("--loop", action="store_true", help="play again from the start")
     parser.add_argument("--start-offset", type=float, default=0.0, help="s into the bag")
     parser.add_argument("--topics", nargs="+", help="only these topics")
-    parser.add_argument("--remap", nargs="+", default=[], help="FROM:=TO topic renames")
+    parser.add_argument("--remap", nargs="+", default=[], metavar="FROM:=TO",
+                        help="topic renames (FROM=TO also)")
     parser.add_argument("--clock", action="store_true", help="publish /clock")
     parser.add_argument("--include-system-topics", action="store_true",
                         help="also play /diagnostics, /parameter_events, /rosout (left out: "
@@ -221,17 +272,25 @@ def main(args: list[str] | None = None) -> None:
     parser.add_argument("--wait-for-subscribers", type=float, default=0.0, metavar="S",
                         help="wait up to S s for a subscriber on every topic before playing")
 
+    argv = list(sys.argv if args is None else args)
+    try:
+        argv, remaps = split_remaps(argv)
+        remap = parse_remap(remaps)
+    except UsageError as e:
+        print(f"bag_player: {e}", file=sys.stderr)
+        sys.exit(2)
+
     def make(ns):
         try:
             return PlayerNode(ns.bag, ns.rate, ns.loop, ns.start_offset, ns.topics,
-                              _parse_remap(ns.remap), ns.clock,
+                              remap, ns.clock,
                               wait_for_subscribers=ns.wait_for_subscribers,
                               include_system_topics=ns.include_system_topics)
         except BagError as e:
             print(f"bag_player: {e}", file=sys.stderr)
             raise SystemExit(2) from None
 
-    sys.exit(run_node(make, parser, args))
+    sys.exit(run_node(make, parser, argv))
 
 
 if __name__ == "__main__":

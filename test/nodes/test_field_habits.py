@@ -97,3 +97,68 @@ def test_a_replay_does_not_speak_for_live_nodes(tmp_path, system):
 
 def run_player(*args: str, timeout: float = 30.0) -> subprocess.CompletedProcess:
     return subprocess.run([*PLAYER, *args], capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.fixture(scope="module")
+def small_bag(tmp_path_factory) -> Path:
+    rec = simulate(PlantConfig(rpm=300.0, cycles=4, seed=32))
+    return write_field(rec, tmp_path_factory.mktemp("bags") / "small")
+
+
+class CountProbe(Node):
+    def __init__(self, topic: str) -> None:
+        from sensor_msgs.msg import Imu
+
+        from ked_twin.nodes.messages import sensor_qos
+
+        super().__init__("count_probe")
+        self.n = 0
+        self.create_subscription(Imu, topic, self._on, sensor_qos())
+
+    def _on(self, _m) -> None:
+        self.n += 1
+
+
+@pytest.mark.parametrize("form", [["--remap", "/rocker/accel:=/machine1/rocker/accel"],
+                                  ["--remap=/rocker/accel=/machine1/rocker/accel"]])
+def test_remap_as_the_readme_writes_it(small_bag, form):
+    """FROM:=TO after --remap reaches the player (rclpy would take it for its own and drop
+    it), after the bag or before it; FROM=TO too."""
+    with ros_context():
+        probe = CountProbe("/machine1/rocker/accel")
+        with spinning(probe):
+            for args in ([str(small_bag), *form], [*form, str(small_bag)]):
+                before = probe.n
+                r = run_player(*args, "--wait-for-subscribers", "10")
+                assert r.returncode == 0, r.stderr
+                wait_for(lambda b=before: probe.n - b > 1000, 10, "the remapped samples")
+
+
+BROKEN = "a: [\n"  # a params file YAML cannot read
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--remap", "/rocker/accel"], "--remap wants FROM:=TO, got '/rocker/accel'"),
+    (["--remap", "A:=bad//name"], "'bad//name' is not a topic name"),
+    (["--remap"], "--remap wants FROM:=TO"),
+    (["--ros-args", "--params-file", "/nonexistent/p.yaml"], "Couldn't parse params file"),
+    (["--ros-args", "--params-file", "BROKEN"], "Couldn't parse params file"),
+    (["--ros-args", "-p"], "trailing -p"),
+])
+def test_a_broken_command_line_is_one_line_and_exit_2(small_bag, tmp_path, args, words):
+    broken = tmp_path / "broken.yaml"
+    broken.write_text(BROKEN)
+    args = [str(broken) if a == "BROKEN" else a for a in args]
+    r = run_player(str(small_bag), *args)
+    assert r.returncode == 2, (r.returncode, r.stderr)
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and words in lines[0] and lines[0].startswith("bag_player: "), lines
+
+
+def test_every_node_takes_a_trailing_p_as_one_line():
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "ked_twin.nodes.sim_node", "--ros-args", "-p"],
+                       capture_output=True, text=True, timeout=30)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert "trailing -p" in r.stderr
