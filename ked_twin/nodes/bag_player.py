@@ -9,6 +9,7 @@ A publishing thread keeps the timing; the executor only serves ROS.
 from __future__ import annotations
 
 import importlib
+import math
 import os
 import re
 import sys
@@ -102,12 +103,19 @@ class PlayerNode(Node):
         super().__init__("ked_player")
         if not rate > 0:
             raise BagError(f"--rate must be > 0, got {rate}")
+        if not 0.0 <= start_offset < math.inf:  # nan too
+            raise BagError(f"--start-offset must be a number of s >= 0, got {start_offset}")
         self.path = Path(bag)
         self.rate, self.loop, self.offset = rate, loop, start_offset
         self.topics = topics
         self.remap = remap or {}
         self.system = include_system_topics
         reader, conns = open_bag(self.path, topics, self.system)
+        length = (reader.end_time - reader.start_time) * 1e-9
+        if start_offset > length:
+            reader.close()
+            raise BagError(f"--start-offset {start_offset:g} s is beyond the bag "
+                           f"({length:.3f} s long): nothing would be played")
         left_out = sorted({c.topic for c in reader.connections} - {c.topic for c in conns}
                           & SYSTEM_TOPICS)
         reader.close()

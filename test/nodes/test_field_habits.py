@@ -162,3 +162,25 @@ def test_every_node_takes_a_trailing_p_as_one_line():
                        capture_output=True, text=True, timeout=30)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert "trailing -p" in r.stderr
+
+
+@pytest.mark.parametrize("offset, words", [
+    ("1e6", "beyond the bag"), ("nan", "--start-offset must be"), ("-1", "--start-offset must be"),
+    ("inf", "--start-offset must be")])
+def test_a_start_offset_outside_the_bag_is_refused(small_bag, offset, words):
+    r = run_player(str(small_bag), "--start-offset", offset)
+    assert r.returncode == 2, (r.returncode, r.stderr)
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and words in lines[0], lines
+
+
+def test_a_start_offset_inside_the_bag_plays_the_rest(small_bag):
+    with ros_context():
+        probe = CountProbe("/rocker/accel")
+        with spinning(probe):
+            r = run_player(str(small_bag), "--start-offset", "0.4", "--wait-for-subscribers", "10")
+            assert r.returncode == 0, r.stderr
+            total = simulate(PlantConfig(rpm=300.0, cycles=4, seed=32)).t.size
+            wait_for(lambda: probe.n > total // 3, 10, "the rest of the bag")
+            time.sleep(0.5)
+            assert probe.n < total
