@@ -84,6 +84,7 @@ def run_node(make: Callable[[argparse.Namespace], Node], parser: argparse.Argume
     code = 0
     try:
         node = make(ns)
+        warn_unknown_parameters(node, argv)
         executor = rclpy.get_global_executor()
         executor.add_node(node)
         stop.executor = executor
@@ -122,6 +123,53 @@ def ros_args_error(e: Exception) -> str:
     """rcl's argument error as one line, without its source locations."""
     text = " ".join(str(e).split())
     return re.sub(r",? at /\S+:\d+", "", text).rstrip(" ,")
+
+
+def _params_files(argv: list[str]) -> list[str]:
+    """The --params-file paths in argv's --ros-args sections."""
+    out, ros = [], False
+    for i, a in enumerate(argv):
+        if a == "--ros-args":
+            ros = True
+        elif a == "--":
+            ros = False
+        elif ros and a == "--params-file" and i + 1 < len(argv):
+            out.append(argv[i + 1])
+    return out
+
+
+def _node_key_matches(key: str, fqn: str) -> bool:
+    """A params file's node key (`ked_sim`, `/line2/ked_sim`, `/**`, `/**/ked_sim`, `ns/*`)
+    against a fully-qualified node name, as rcl matches them."""
+    k = key if key.startswith("/") else "/" + key
+    rx = re.escape(k).replace(r"/\*\*", "(/.*)?").replace(r"\*", "[^/]*")
+    return re.fullmatch(rx, fqn) is not None
+
+
+def warn_unknown_parameters(node: Node, argv: list[str]) -> None:
+    """One warning for values given to this node that it does not have (`-p warn_nmrse:=..`,
+    a misspelled name in a params file: silently unused otherwise), and one for a params file
+    with no section for this node (a wrong node key)."""
+    import yaml
+
+    known = sorted(n for n in node._parameters if not n.startswith("qos_overrides."))
+    unknown = sorted(n for n in node._parameter_overrides
+                     if n not in node._parameters and not n.startswith("qos_overrides."))
+    log = node.get_logger()
+    if unknown:
+        log.warning(f"unknown parameter(s) {', '.join(unknown)} ignored; "
+                    f"{node.get_name()} has: {', '.join(known)}")
+    fqn = node.get_fully_qualified_name()
+    for path in _params_files(argv):
+        try:
+            with open(path) as f:
+                doc = yaml.safe_load(f)
+        except (OSError, yaml.YAMLError):
+            continue  # rcl has read it; what it cannot read stopped the start
+        keys = [str(k) for k in doc] if isinstance(doc, dict) else []
+        if not any(_node_key_matches(k, fqn) for k in keys):
+            log.warning(f"{path} has no section for {fqn} (it has: {', '.join(keys) or 'none'}); "
+                        f"nothing in it is used: its top-level key is the node's name, or /**")
 
 
 class StartupError(Exception):

@@ -184,3 +184,45 @@ def test_a_start_offset_inside_the_bag_plays_the_rest(small_bag):
             wait_for(lambda: probe.n > total // 3, 10, "the rest of the bag")
             time.sleep(0.5)
             assert probe.n < total
+
+
+def started_log(module: str, params: Path, tmp_path: Path, words: str,
+                timeout: float = 20.0) -> str:
+    """stderr of `module --ros-args --params-file params` once it holds words (or timeout s)."""
+    import contextlib
+    import signal
+    import sys
+
+    log = tmp_path / f"{module}.log"
+    with open(log, "w") as f:
+        proc = subprocess.Popen([sys.executable, "-m", f"ked_twin.nodes.{module}", "--ros-args",
+                                 "--params-file", str(params)], stdout=f, stderr=subprocess.STDOUT)
+        try:
+            with contextlib.suppress(AssertionError):
+                wait_for(lambda: words in log.read_text(), timeout, words)
+        finally:
+            proc.send_signal(signal.SIGINT)
+            proc.wait(timeout=20)
+    return log.read_text()
+
+
+@pytest.mark.parametrize("module, text, words", [
+    ("comparator_node", "ked_comparator:\n  ros__parameters:\n    warn_nmrse: 0.2\n",
+     "unknown parameter(s) warn_nmrse ignored; ked_comparator has: "),
+    ("param_node", "ked_parms:\n  ros__parameters:\n    camshaft_speed_rpm: 300.0\n",
+     "has no section for /ked_params (it has: ked_parms)"),
+    ("comparator_node", "/**:\n  ros__parameters:\n    warn_nrmse: 0.2\n", None),
+])
+def test_a_params_file_that_is_not_used_is_said(tmp_path, module, text, words):
+    params = tmp_path / "params.yaml"
+    params.write_text(text)
+    # a file that is used: the node has run 6 s, its start-up long done
+    out = started_log(module, params, tmp_path, words or "\0", 20.0 if words else 6.0)
+    if words is None:  # a file that is used: no warning about it
+        assert "unknown parameter" not in out and "no section" not in out, out
+        assert "Traceback" not in out, out
+        return
+    assert words in out, out
+    if "unknown" in words:
+        assert "warn_nrmse" in out.split(words, 1)[1].splitlines()[0]  # the known ones listed
+    assert out.count(words) == 1 and "Traceback" not in out, out
