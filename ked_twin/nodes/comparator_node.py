@@ -85,6 +85,8 @@ AUTO_MAX_CYCLES = 200  # auto_window_cycles at most (a cycle at 5 kHz, 160 rpm: 
 LEVEL = {health.OK: DiagnosticStatus.OK, health.WARN: DiagnosticStatus.WARN,
          health.ERROR: DiagnosticStatus.ERROR, health.STALE: DiagnosticStatus.STALE}
 BAD_MESSAGES = "malformed messages"
+TWO_SOURCES = "sources on one topic"
+JUMPS_BACK_MAX = 50  # time jumps back in the health's recent_s: more is two interleaved feeds
 LOG_EVERY_S = 10.0  # an input problem that lasts is logged again this often
 
 
@@ -137,7 +139,9 @@ class ComparatorNode(Node):
         qos = msgs.sensor_qos()
         self._accel_sub = self.create_subscription(Imu, "rocker/accel", self._on_accel, qos,
                                                    raw=True)
-        self.create_subscription(TimeReference, "camshaft/tacho", self._on_tacho, qos, raw=True)
+        self._tacho_sub = self.create_subscription(TimeReference, "camshaft/tacho",
+                                                   self._on_tacho, qos, raw=True)
+        self._jumps: deque[tuple[float, int]] = deque()  # (monotonic s, stream.resyncs)
         self.pub_err = self.create_publisher(Float64MultiArray, "comparator/cycle_error", 10)
         self.pub_res = self.create_publisher(Float64MultiArray, "comparator/residual", 10)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
@@ -266,6 +270,9 @@ class ComparatorNode(Node):
         faults = self.faults()
         h = self.input_status = self.health.status(
             now, {k: v for k, v in faults.items() if k not in EXPECTED})
+        two = self.two_sources(now)
+        if two and h.level != health.STALE:
+            h = self.input_status = health.Health(health.ERROR, two, h.recent)
         values: dict[str, object] = {
             "accel_received": self.received_accel, "tacho_received": self.received_tacho,
             "cycles_compared": self.cycles_compared,
@@ -287,6 +294,26 @@ class ComparatorNode(Node):
                 log.info(f"input: {h.message}")
             self._logged = (h.level, now)
         self._diagnose_auto()
+
+    def two_sources(self, now: float) -> str | None:
+        """Why the input is two feeds on one topic (two players looping onto it, a replay on
+        a live machine's topic), or None: more than one publisher on the accelerometer's or
+        the tachometer's topic, or time jumping back again and again."""
+        for sub in (self._accel_sub, self._tacho_sub):
+            pubs = self.get_publishers_info_by_topic(sub.topic_name)
+            if len(pubs) > 1:
+                names = ", ".join(sorted(
+                    f"{p.node_namespace.rstrip('/')}/{p.node_name}" for p in pubs))
+                return (f"{len(pubs)} {TWO_SOURCES} {sub.topic_name} ({names}): their samples "
+                        f"interleave; stop all but one, or remap one elsewhere")
+        self._jumps.append((now, self.stream.resyncs))
+        while len(self._jumps) > 1 and self._jumps[1][0] <= now - self.health.recent_s:
+            self._jumps.popleft()
+        n = self._jumps[-1][1] - self._jumps[0][1]
+        if n > JUMPS_BACK_MAX:
+            return (f"time jumped back {n} times in {self.health.recent_s:.0f} s: two feeds "
+                    f"interleaved on one topic? (one publisher seen)")
+        return None
 
     # --- close_loop over live cycles, on demand -------------------------------------------
     def _on_close_loop(self, _req, resp):

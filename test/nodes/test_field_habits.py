@@ -226,3 +226,37 @@ def test_a_params_file_that_is_not_used_is_said(tmp_path, module, text, words):
     if "unknown" in words:
         assert "warn_nrmse" in out.split(words, 1)[1].splitlines()[0]  # the known ones listed
     assert out.count(words) == 1 and "Traceback" not in out, out
+
+
+def test_two_players_on_one_topic_are_an_input_error(small_bag):
+    """One player looping: no such error; a second one onto the same topics: input ERROR naming
+    both publishers, not OK."""
+    from ked_twin.nodes.comparator_node import TWO_SOURCES, ComparatorNode
+
+    from .test_online_bad_input import DiagProbe
+
+    def two_sources(since: float):
+        return [s for t, s in probe.seen if t > since and s.name == "ked_comparator/input"
+                and s.level == DiagnosticStatus.ERROR and TWO_SOURCES in s.message]
+
+    with ros_context():
+        comp, probe = ComparatorNode(), DiagProbe()
+        with spinning(comp, probe):
+            first = play(small_bag, "--loop")
+            second = None
+            try:
+                wait_for(lambda: comp.cycles_compared >= 3, 30, "the first player's cycles")
+                t_one = time.monotonic()
+                time.sleep(2.5)
+                assert not two_sources(0.0)
+                assert [s for t, s in probe.seen if t > t_one and s.name == "ked_comparator/input"]
+                second = play(small_bag, "--loop")
+                t_two = time.monotonic()
+                found = wait_for(lambda: two_sources(t_two), 20, "the two-sources error")
+            finally:
+                for p in (first, second):
+                    if p is not None:
+                        stop(p)
+    msg = found[0].message
+    assert f"2 {TWO_SOURCES} /rocker/accel" in msg or f"2 {TWO_SOURCES} /camshaft/tacho" in msg
+    assert msg.count("/ked_player") == 2, msg
