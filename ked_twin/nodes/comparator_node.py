@@ -33,6 +33,7 @@ drifts is re-fitted when its error creeps above warn again for a window.
 
 from __future__ import annotations
 
+import datetime
 import json
 import queue
 import sys
@@ -163,6 +164,8 @@ class ComparatorNode(Node):
         self.last_auto: dict | None = None  # the last automatic analysis's outcome
         self._analysing = threading.Lock()
         self.last_report: dict | None = None
+        self.requests = 0  # close_loop analyses asked for: each report's request_id
+        self._ids = threading.Lock()
         self.create_service(Trigger, "~/close_loop", self._on_close_loop)
         # cutting is cheap and stays on the executor; the twin (shooting: ~0.1-0.5 s at a new
         # speed) runs in a worker so the subscriptions keep draining the DDS queues meanwhile
@@ -325,15 +328,25 @@ class ComparatorNode(Node):
         if not self._analysing.acquire(blocking=False):
             resp.success, resp.message = False, "an analysis is already running"
             return resp
-        threading.Thread(target=self._close_loop, args=(cycles,), daemon=True).start()
+        rid = self._next_request()
+        threading.Thread(target=self._close_loop, args=(cycles, rid), daemon=True).start()
         resp.success = True
-        resp.message = (f"analysing the last {len(cycles)} cycles; the report follows on "
-                        f"comparator/close_loop")
+        resp.message = (f"analysing the last {len(cycles)} cycles (request {rid}); the report "
+                        f"follows on comparator/close_loop")
         return resp
 
-    def _analyse(self, cycles, m: Machine) -> tuple[object, dict, str, str]:
+    def _next_request(self) -> int:
+        with self._ids:
+            self.requests += 1
+            return self.requests
+
+    def _analyse(self, cycles, m: Machine, rid: int | None = None,
+                 by: str = "~/close_loop") -> tuple[object, dict, str, str]:
         """(analysis, report, residual line, augmented machine YAML) of these live cycles of
-        machine m, by close_loop's analysis; the report is published on comparator/close_loop."""
+        machine m, by close_loop's analysis; the report is published on comparator/close_loop
+        with its request id (rid: from _next_request, a new one if None), who asked, and when
+        it was made (UTC ISO time and ROS time), so an old latched report is told from a new
+        one."""
         from ..analysis.report import analyse_recordings, augmented_yaml
 
         t = np.concatenate([c[2] for c in cycles])
@@ -344,14 +357,23 @@ class ComparatorNode(Node):
         rec = make_recording(t, a[idx], tacho, "live window")
         ident, report, line = analyse_recordings([(rec, "live window")], m,
                                                  progress=lambda _s: None)
+        now = self.get_clock().now()
+        sec, nsec = now.seconds_nanoseconds()
+        report = {"request_id": self._next_request() if rid is None else rid,
+                  "requested_by": by,
+                  "stamp": {"iso": datetime.datetime.now(datetime.UTC).isoformat(
+                      timespec="milliseconds"), "ros": {"sec": sec, "nanosec": nsec}},
+                  "window": {"cycles": len(cycles), "t_start": float(cycles[0][0]),
+                             "t_end": float(cycles[-1][1])},
+                  **report}
         self.pub_report.publish(String(data=json.dumps(report)))
         return ident, report, line, augmented_yaml(m, ident)
 
-    def _close_loop(self, cycles) -> None:
+    def _close_loop(self, cycles, rid: int | None = None) -> None:
         from ..analysis.pipeline import InputError
 
         try:
-            _ident, report, line, text = self._analyse(cycles, self.machine)
+            _ident, report, line, text = self._analyse(cycles, self.machine, rid)
             self.last_report = report
             self.pub_machine.publish(String(data=text))
             path = self.get_parameter("augmented_config_path").value
@@ -426,7 +448,7 @@ class ComparatorNode(Node):
         t_start = time.monotonic()
         try:
             base = self.machine
-            _ident, report, line, text = self._analyse(cycles, base)
+            _ident, report, line, text = self._analyse(cycles, base, by="auto_close_loop")
             self.last_report = report
             before = float(report["error_before"]["nrmse"])
             after = float(report["error_after"]["nrmse"])

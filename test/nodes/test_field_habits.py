@@ -260,3 +260,55 @@ def test_two_players_on_one_topic_are_an_input_error(small_bag):
     msg = found[0].message
     assert f"2 {TWO_SOURCES} /rocker/accel" in msg or f"2 {TWO_SOURCES} /camshaft/tacho" in msg
     assert msg.count("/ked_player") == 2, msg
+
+
+def test_the_latched_report_says_when_and_which_request(small_bag):
+    """Two close_loop requests over one replay: each report carries its request id (increasing,
+    as the service's answer named it) and its stamp (ISO and ROS time); a subscriber joining
+    later gets the newest one."""
+    import datetime
+    import json
+
+    from rclpy.qos import DurabilityPolicy, QoSProfile
+    from std_msgs.msg import String
+    from std_srvs.srv import Trigger
+
+    from ked_twin.nodes.comparator_node import ComparatorNode
+
+    from .rosutil import call
+
+    latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    with ros_context():
+        comp, probe = ComparatorNode(), Node("report_probe")
+        reports: list[dict] = []
+        probe.create_subscription(String, "/comparator/close_loop",
+                                  lambda m: reports.append(json.loads(m.data)), latched)
+        client = probe.create_client(Trigger, "/ked_comparator/close_loop")
+        with spinning(comp, probe):
+            proc = play(small_bag)
+            try:
+                wait_for(lambda: comp.cycles_compared >= 2, 30, "the replayed cycles")
+            finally:
+                stop(proc)
+            said = []
+            for k in (1, 2):
+                r = call(client, Trigger.Request())
+                assert r.success, r.message
+                said.append(r.message)
+                wait_for(lambda k=k: len(reports) >= k, 120, f"report {k}")
+            late = Node("late_probe")
+            got: list[dict] = []
+            late.create_subscription(String, "/comparator/close_loop",
+                                     lambda m: got.append(json.loads(m.data)), latched)
+            with spinning(late):
+                wait_for(lambda: got, 10, "the latched report")
+    ids = [rep["request_id"] for rep in reports]
+    assert ids[1] > ids[0] >= 1 and all(f"request {i})" in m for i, m in zip(ids, said,
+                                                                             strict=True))
+    assert got[-1]["request_id"] == ids[1]
+    t = [datetime.datetime.fromisoformat(rep["stamp"]["iso"]) for rep in reports]
+    assert t[0].tzinfo is not None and t[0] < t[1]
+    assert abs((datetime.datetime.now(datetime.UTC) - t[1]).total_seconds()) < 120
+    ros = [rep["stamp"]["ros"]["sec"] + rep["stamp"]["ros"]["nanosec"] * 1e-9 for rep in reports]
+    assert ros[0] < ros[1] and abs(ros[1] - time.time()) < 120  # the system clock here
+    assert reports[0]["requested_by"] == "~/close_loop" and "effect" in reports[0]
