@@ -2,7 +2,9 @@
 
 The recorded CDR bytes are published as they are (no deserialize round trip). Options: --rate,
 --loop, --start-offset, --topics, --remap FROM:=TO, --clock (publish /clock from the recording),
---wait-for-subscribers S.
+--wait-for-subscribers S, --include-system-topics (/diagnostics, /parameter_events and /rosout are
+left out otherwise: they would speak for the live nodes). A topic whose type is not installed here
+(a vendor's) is skipped with a note; every channel of a topic is played, by one publisher.
 A publishing thread keeps the timing; the executor only serves ROS.
 """
 
@@ -21,6 +23,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
 
+from ..analysis.recording import _tolerate_unknown_schemas
 from . import messages as msgs
 from ._cli import parser_for, run_node
 
@@ -75,13 +78,15 @@ def open_bag(path: Path, topics: list[str] | None, system: bool = True):
     """(reader, connections to play) of a rosbag2 directory; BagError if unusable.
 
     system False: without SYSTEM_TOPICS, unless topics names them."""
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import Stores, get_typestore
+    from rosbags.rosbag2 import Reader
 
+    # the raw bytes are played, never deserialized: a type's definition (missing, 'unknown',
+    # or its hash not the installed one's) does not matter here, only that the type is installed
+    _tolerate_unknown_schemas()
     if not path.exists():
         raise BagError(f"{path}: no such bag")
     try:
-        reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY))
+        reader = Reader(path)
         reader.open()
     except Exception as e:
         first = str(e).splitlines()[0] if str(e) else type(e).__name__
@@ -124,9 +129,29 @@ class PlayerNode(Node):
                 f"left out {', '.join(left_out)}: recorded from other nodes, they would speak "
                 f"for the live ones (--include-system-topics plays them)")
         qos = QoSProfile(depth=1000)
-        self.pubs = {c.id: self.create_publisher(message_class(c.msgtype),
-                                                 relative(self.remap.get(c.topic, c.topic)), qos)
-                     for c in conns}
+        # one publisher a topic, whatever number of channels (connections) the bag has on it:
+        # every channel is played (`mcap merge` gives two), as one source
+        by_topic: dict[tuple[str, str], object] = {}
+        self.pubs = {}
+        skipped: dict[str, str] = {}
+        for c in conns:
+            out = relative(self.remap.get(c.topic, c.topic))
+            try:
+                if (out, c.msgtype) not in by_topic:
+                    by_topic[out, c.msgtype] = self.create_publisher(
+                        message_class(c.msgtype), out, qos)
+            except BagError:
+                skipped[c.topic] = c.msgtype
+                continue
+            self.pubs[c.id] = by_topic[out, c.msgtype]
+        said = ", ".join(f"{t} ({m})" for t, m in sorted(skipped.items()))
+        if not self.pubs:
+            raise BagError(f"{self.path}: nothing to play: no message type installed here: {said}")
+        if skipped:
+            played = sorted({c.topic for c in conns if c.id in self.pubs})
+            self.get_logger().warning(
+                f"skipped {said}: message type not installed here; playing {', '.join(played)} "
+                f"(--topics {' '.join(played)} plays just these, without this note)")
         self.clock_pub = self.create_publisher(Clock, "/clock", 10) if clock else None
         self.published = 0
         self.done = threading.Event()
@@ -178,6 +203,7 @@ class PlayerNode(Node):
             first = None
             wall0 = time.monotonic()
             last_clock = -1.0
+            conns = [c for c in conns if c.id in self.pubs]
             for conn, ts, raw in reader.messages(connections=conns):
                 if self._stop.is_set():
                     return

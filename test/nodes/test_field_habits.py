@@ -312,3 +312,52 @@ def test_the_latched_report_says_when_and_which_request(small_bag):
     ros = [rep["stamp"]["ros"]["sec"] + rep["stamp"]["ros"]["nanosec"] * 1e-9 for rep in reports]
     assert ros[0] < ros[1] and abs(ros[1] - time.time()) < 120  # the system clock here
     assert reports[0]["requested_by"] == "~/close_loop" and "effect" in reports[0]
+
+
+@pytest.mark.parametrize("case", ["vendor_no_definition", "vendor_with_definition"])
+def test_a_vendor_topic_is_skipped_and_the_rest_played(tmp_path, case):
+    """A vendor's type, its definition recorded or not ('unknown'), not installed here: one
+    line naming it and --topics; the sensors are replayed and compared."""
+    from ked_twin.nodes.comparator_node import ComparatorNode
+    from test.analysis.bad_bags import good, make
+
+    bag = make(case, tmp_path)
+    with ros_context():
+        comp = ComparatorNode()
+        with spinning(comp):
+            proc = play(bag)
+            try:
+                wait_for(lambda: proc.poll() is not None, 60, "the player to finish")
+                wait_for(lambda: comp.received_accel >= good().t.size, 10, "every sample")
+            finally:
+                err = stop(proc)
+    assert proc.returncode == 0, err
+    said = [ln for ln in err.splitlines() if "skipped" in ln]
+    assert len(said) == 1 and "/acme/spindle_status" in said[0] and "--topics" in said[0], err
+    assert comp.cycles_compared >= 2 and all(c.nrmse < 0.05 for c in comp.results)
+
+
+def test_every_channel_of_a_topic_is_played_as_one_source(tmp_path):
+    """A bare .mcap with two channels on /rocker/accel (`mcap merge`): every sample arrives,
+    from one publisher (no two-sources error)."""
+    from ked_twin.nodes.comparator_node import TWO_SOURCES, ComparatorNode
+    from test.analysis.bad_bags import good, make
+
+    from .test_online_bad_input import DiagProbe
+
+    bag = make("bare_mcap_two_channels", tmp_path)
+    assert bag.is_file()
+    with ros_context():
+        comp, probe = ComparatorNode(), DiagProbe()
+        with spinning(comp, probe):
+            proc = play(bag)
+            try:
+                wait_for(lambda: proc.poll() is not None, 60, "the player to finish")
+                wait_for(lambda: comp.received_accel >= good().t.size, 10, "every sample")
+                time.sleep(1.2)  # an input status after the replay's end
+            finally:
+                err = stop(proc)
+    assert proc.returncode == 0, err
+    assert comp.received_accel == good().t.size
+    assert not [s for _, s in probe.seen if TWO_SOURCES in s.message]
+    assert comp.cycles_compared >= 2
