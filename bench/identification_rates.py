@@ -1,11 +1,13 @@
 """Identification pass rate over seeds: every effect of EFFECTS.md drawn by the test cases'
 rules, recorded by the independent plant, analysed by close_loop (one run).
 
-    .venv/bin/python bench/identification_rates.py [--seeds 1,2,3,4] [--only NAME,...]
+    .venv/bin/python bench/identification_rates.py [--seeds 1,2,3,4] [--only NAME,...] [--pairs]
 
 A case passes when the effect named is exactly the drawn one, the error after is at most half
 the error before, and every parameter is within 25 % (angles 15 deg, integers exactly): the
-checks of test/analysis/test_close_loop.py. Prints one line per case and the rate per effect.
+checks of test/analysis/test_close_loop.py. --pairs: the two-effect cases of effect_cases.PAIRS
+instead, both named (in any order) and every parameter of each within those tolerances. Prints one
+line per case and the rate per effect.
 """
 
 from __future__ import annotations
@@ -24,45 +26,62 @@ from ked_twin.analysis.report import analyse_recordings
 from ked_twin.model.effects import NAMES
 from ked_twin.model.machine import nominal
 from ked_twin.plant.plant import PlantConfig, simulate
-from test.analysis.effect_cases import draw_case, parameters_off
+from test.analysis.effect_cases import PAIRS, draw_case, draw_pair, parameters_off
+
+
+def _cases(seed: int, names: list[str], pairs: bool):
+    if pairs:
+        for k, pair in enumerate(PAIRS):
+            label = "+".join(pair)
+            if names and not set(pair) & set(names):
+                continue
+            rng = np.random.default_rng(seed * 1000 + k)
+            effects, rpm = draw_pair(k, rng)
+            yield label, effects, rpm, rng
+    else:
+        for name in names or NAMES:
+            rng = np.random.default_rng(seed * 100 + NAMES.index(name))
+            effect, rpm = draw_case(name, rng)
+            yield name, (effect,), rpm, rng
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", default="1,2,3,4")
     ap.add_argument("--only", default="")
+    ap.add_argument("--pairs", action="store_true", help="two effects at once")
     a = ap.parse_args()
-    names = [n for n in NAMES if not a.only or n in a.only.split(",")]
+    names = [n for n in NAMES if a.only and n in a.only.split(",")]
     seeds = [int(s) for s in a.seeds.split(",")]
-    passed: dict[str, int] = {n: 0 for n in names}
+    passed: dict[str, int] = {}
     m = nominal()
     for seed in seeds:
-        for name in names:
-            rng = np.random.default_rng(seed * 100 + NAMES.index(name))
-            effect, rpm = draw_case(name, rng)
+        for label, effects, rpm, rng in _cases(seed, names, a.pairs):
             p = simulate(PlantConfig(rpm=rpm, cycles=10, noise_rel=0.003,
-                                     seed=int(rng.integers(1_000_000))), effect)
+                                     seed=int(rng.integers(1_000_000))), list(effects))
             t0 = time.perf_counter()
             _, r, _ = analyse_recordings([(make_recording(p.t, p.a_t, p.tacho, "plant"),
                                            "plant")], m, progress=lambda _s: None)
-            found = [e["name"] for e in r["effects"]]
+            found = {e["name"]: e for e in r["effects"]}
             why = []
-            if found != [name]:
-                why.append(f"found {found or 'none'}")
+            if sorted(found) != sorted(e.name for e in effects):
+                why.append(f"found {list(found) or 'none'}")
             elif r["error_after"]["nrmse"] > 0.5 * r["error_before"]["nrmse"]:
                 why.append("error not halved")
             else:
-                why += parameters_off(effect, r["effect"])
-            passed[name] += not why
-            params = ", ".join(f"{k} {v:.4g}" for k, v in effect.parameters.items())
-            print(f"seed {seed} {name:20s} at {rpm:5.1f} rpm ({params}): "
+                for e in effects:
+                    why += [f"{e.name}.{x}" for x in parameters_off(e, found[e.name])]
+            passed[label] = passed.get(label, 0) + (not why)
+            params = "; ".join(", ".join(f"{k} {v:.4g}" for k, v in e.parameters.items())
+                               for e in effects)
+            print(f"seed {seed} {label:20s} at {rpm:5.1f} rpm ({params}): "
                   f"{'pass' if not why else 'FAIL ' + '; '.join(why)} "
                   f"[{r['error_before']['nrmse']:.3f} -> {r['error_after']['nrmse']:.3f}, "
                   f"{time.perf_counter() - t0:.0f} s]", flush=True)
     total = sum(passed.values())
-    print(f"passed {total} of {len(names) * len(seeds)} cases over seeds {a.seeds}")
-    for n in names:
-        print(f"  {n:20s} {passed[n]}/{len(seeds)}")
+    print(f"passed {total} of {len(passed) * len(seeds)} cases over seeds {a.seeds}")
+    for n, k in passed.items():
+        print(f"  {n:20s} {k}/{len(seeds)}")
     return 0
 
 

@@ -181,6 +181,14 @@ def fit_unbalance(ev, target):
     return q
 
 
+def screen_unbalance(ev, target):
+    """The unbalance's linear fit alone (two model runs): for scans that refit it often."""
+    def make(t, ph):
+        return Effect("rocker_unbalance", {"torque": t, "phase": ph})
+    t, ph, _ = _phase_pair(ev, target, make, 0.5, bounds("rocker_unbalance")["torque"][1])
+    return {"torque": t, "phase": ph}
+
+
 def fit_gravity(ev, target):
     r = target - ev.nominal
     (u, w), _ = _lsq([np.cos(ev.gamma5), np.sin(ev.gamma5)], r)
@@ -347,6 +355,12 @@ def fit_offset(ev, target):
                         method="bounded", options={"xatol": 1e-3})
     return {"deg": float(r.x)}
 
+
+# a cheap global stage of a fitter, where it has one (else a local step stands in)
+SCREENS: dict[str, Callable] = {
+    "rocker_unbalance": screen_unbalance,
+    "sensor_gravity": lambda ev, t: fit_gravity(ev, t),
+}
 
 FITTERS: dict[str, Callable] = {
     "tacho_offset": fit_offset,

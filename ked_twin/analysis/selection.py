@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
@@ -24,7 +24,7 @@ import numpy as np
 from ..model import effects as fx
 from ..model.effects import Effect, Effects
 from .evaluation import Evaluator, Stack, View
-from .fitters import FITTERS, normalized_lsq, polish
+from .fitters import FITTERS, SCREENS, normalized_lsq, polish
 from .offset import correlation_length
 
 MODEL_FLOOR = 0.015    # NRMSE of the nominal twin against an independent nominal machine
@@ -79,7 +79,10 @@ def split(cycles: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, str |
 def spread(cycles: np.ndarray) -> float:
     """Cycle-to-cycle rms spread about the mean, relative to the mean's rms."""
     mean = cycles.mean(axis=0)
-    return float(np.sqrt(np.mean((cycles - mean) ** 2)) / np.sqrt(np.mean(mean**2)))
+    scale = float(np.sqrt(np.mean(mean**2)))
+    if scale == 0.0:  # no motion at all (a dead channel): no spread to speak of
+        return math.inf
+    return float(np.sqrt(np.mean((cycles - mean) ** 2)) / scale)
 
 
 def nrmse(meas: np.ndarray, pred: np.ndarray) -> float:
@@ -198,6 +201,22 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
         if gain >= ADD_SHARE * excess and (not chosen or gain >= LATER_SHARE * cur**2):
             chosen, cur = best.model, best.select_nrmse
             reason = f"{best.name} removes {100 * gain / excess:.0f} % of the error above the floor"
+            if sum(e.name not in fx.NUISANCE for e in chosen) > 1:  # settle them together
+                chosen = joint_refine(exps, chosen)
+                cur = pooled(exps, "select", chosen, weighted=True)[0]
+        elif (len(chosen) == 1 and chosen[0].name == rounds[0][0].name
+              and chosen[0].name not in fx.NUISANCE and cur**2 > 4 * floor2):
+            # the first effect alone took the second's share too: rescan it with each second
+            pair = _best_pair(exps, rounds[0], say, workers, known=fits, only_first=True)
+            gain2 = cur**2 - pair.select_nrmse**2 if pair else 0.0
+            if pair is None or gain2 < LATER_SHARE * cur**2:
+                reason += (f"; no second effect removes half of what is left (best {best.name}"
+                           f", also with {chosen[0].name}'s size scanned)")
+                break
+            rounds.append([pair])
+            chosen, cur = pair.model, pair.select_nrmse
+            reason = (f"{' + '.join(e.name for e in chosen)} remove together what "
+                      f"{chosen[0].name} alone could not")
         elif gain >= PAIR_SHARE * excess and not chosen:  # pairs: for the first step only
             pair = _best_pair(exps, fits, say, workers)
             gain2 = cur**2 - pair.select_nrmse**2 if pair else 0.0
@@ -233,16 +252,19 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
     return sel
 
 
-def _best_pair(exps, fits: list[Candidate], say, workers) -> Candidate | None:
+def _best_pair(exps, fits: list[Candidate], say, workers, known: Sequence[Candidate] = (),
+               only_first: bool = False) -> Candidate | None:
     """The best second effect on top of the best first one (every other candidate: effects
     that interact strongly need not help alone) and of the runner-up (the promising ones).
     The first effect fitted alone takes more than its share, so its size is scanned with the
     second refitted on each; the best two pairs are refined jointly, the better backfitted."""
     pairs: list[Candidate] = []
-    for k, first in enumerate(fits[:2]):
+    for k, first in enumerate(fits[:1 if only_first else 2]):
+        done = [c for c in known if c.base == first.model and c.error is None]
         others = [c.name for c in (fits if k == 0 else fits[:5]) if c.name != first.name
-                  and c.name not in fx.NUISANCE]
-        pairs += _fit_all(exps, others, first.model, say, workers)[:None if k == 0 else 1]
+                  and c.name not in fx.NUISANCE and c.name not in {d.name for d in done}]
+        new = _fit_all(exps, others, first.model, say, workers) + done
+        pairs += sorted(new, key=lambda c: c.select_nrmse)[:None if k == 0 else 1]
     pairs.sort(key=lambda c: c.select_nrmse)
     # ranked at the first effect's lone size, a pair says little: every pair whose second
     # effect is cheap to refit is scanned, the dearer ones only when they already rank well
@@ -268,35 +290,51 @@ def _best_pair(exps, fits: list[Candidate], say, workers) -> Candidate | None:
 
 
 CHEAP_RUNS = 100   # a second effect refitted in fewer model runs is scanned densely
-DENSE = tuple(np.round(np.arange(0.45, 1.16, 0.05), 2))
+DENSE = tuple(np.geomspace(0.4, 2.5, 25))   # 8 % steps: alone, the first took more or less
 COARSE = (0.6, 0.75, 0.9, 1.1)
 
 
 def _profile_scan(exps: list[Experiment], model: Effects, cheap: bool = False) -> Effects:
-    """The first effect's size scaled down and up, the second refitted on each (its whole
-    fit where that is cheap, on a dense grid: an impact effect's cost has narrow holes; else
-    refined locally on a coarse one)."""
+    """The first effect's size scaled down and up, the second refitted on each: where its fit
+    is cheap, every factor of a dense grid is screened (an impact effect's cost has narrow
+    holes) by the second's cheap global stage (fitters.SCREENS) or else a few Gauss-Newton
+    steps, and the best four get its whole fit; else a coarse grid, refined locally."""
     if len(model) != 2 or model[0].name in fx.NUISANCE:
         return model
     first, second = model
     size = _free(first)[0]
+    top = fx.bounds(first.name)[size][1]
     best: tuple[float, Effects] = (pooled(exps, "fit", model, weighted=True)[0], model)
+    scored: list[tuple[float, Effects]] = []
     for f in DENSE if cheap else COARSE:
-        if f == 1.0:
+        if abs(f - 1.0) < 0.02 or first.parameters[size] * f > top:
             continue
         scaled = Effect(first.name, {**first.parameters, size: first.parameters[size] * f})
-        if cheap:
-            c = fit_candidate(exps, second.name, (scaled,))
-            if c.error is not None:
-                continue
-            cand, err = c.model, c.fit_nrmse
+        cand: Effects
+        if cheap and second.name in SCREENS:
+            cand = (scaled, _screened(exps, second.name, scaled))
         else:
-            cand = (scaled, *joint_refine(exps, (second,), (scaled,), max_nfev=12,
-                                          check=False, polished=False))
-            err = pooled(exps, "fit", cand, weighted=True)[0]
+            cand = (scaled, *joint_refine(exps, (second,), (scaled,),
+                                          max_nfev=6 if cheap else 12, check=False,
+                                          polished=False))
+        scored.append((pooled(exps, "fit", cand, weighted=True)[0], cand))
+    scored.sort(key=lambda x: x[0])
+    if cheap:
+        refits = [fit_candidate(exps, second.name, (cand[0],)) for _, cand in scored[:4]]
+        scored += [(c.fit_nrmse, c.model) for c in refits if c.error is None]
+    for err, cand in scored:
         if err < best[0]:
             best = (err, cand)
     return best[1]
+
+
+def _screened(exps: list[Experiment], name: str, base: Effect) -> Effect:
+    """The effect sized by its fitter's cheap global stage on top of base."""
+    views = [View(e.ev, (base,)) for e in exps]
+    s0 = exps[0].scale
+    ev = views[0] if len(views) == 1 else Stack(views, [e.scale / s0 for e in exps])
+    target = np.concatenate([e.fit_mean / (e.scale / s0) for e in exps])
+    return Effect(name, SCREENS[name](ev, target))
 
 
 def backfit(exps: list[Experiment], effects: Effects, sweeps: int = 4) -> Effects:
@@ -372,7 +410,7 @@ def joint_refine(exps: list[Experiment], effects: Effects, base: Effects = (),
 
     x = normalized_lsq(resid, x0, lo, hi, max_nfev=max_nfev or 8 * len(x0))
     if polished:
-        x = polish(resid, x, lo, hi, max_nfev=15 * len(x0))
+        x = polish(resid, x, lo, hi, max_nfev=30 * len(x0))
     refined = _unpack(effects, x)
     if not check:
         return refined

@@ -110,3 +110,33 @@ def parameters_off(true: Effect, found: dict, rel: float = 0.25, deg: float = 15
             elif float(how.rstrip(" %")) > 100 * rel:
                 off.append(f"{k} {how}")
     return off
+
+
+# wear that comes together on a real machine: a play and what rattles it, a tired belt and
+# the product's load, a worn cam and its friction, a belt tooth and an unbalance
+PAIRS = (("cam_backlash", "rocker_unbalance"), ("belt_stiffness_loss", "process_load"),
+         ("cam_profile_error", "friction_increase"), ("belt_meshing", "rocker_unbalance"))
+
+
+def draw_pair(k: int, rng: np.random.Generator) -> tuple[tuple[Effect, Effect], float]:
+    """Pair k of PAIRS, drawn like single cases, at a repeating speed both can be judged at,
+    where the plant shows each of the two on top of the other."""
+    a, b = PAIRS[k % len(PAIRS)]
+    lo = max(speed_range(a)[0], speed_range(b)[0])
+    hi = min(speed_range(a)[1], speed_range(b)[1])
+    while True:
+        ea, eb = draw(a, rng), draw(b, rng)
+        rpm = repeating_speed(rng, lo, hi)
+        if off_resonance(ea, rpm) and off_resonance(eb, rpm) and _shows_both(ea, eb, rpm):
+            return (ea, eb), rpm
+
+
+def _shows_both(ea: Effect, eb: Effect, rpm: float, min_nrmse: float = 0.03) -> bool:
+    from ked_twin.plant.plant import steady_cycle
+
+    both = steady_cycle(rpm, (ea, eb), n=720).a_t
+    for one in (ea, eb):
+        c = steady_cycle(rpm, (one,), n=720).a_t
+        if float(np.sqrt(np.mean((both - c) ** 2)) / np.sqrt(np.mean(both**2))) < min_nrmse:
+            return False
+    return True
