@@ -204,19 +204,6 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
             if sum(e.name not in fx.NUISANCE for e in chosen) > 1:  # settle them together
                 chosen = joint_refine(exps, chosen)
                 cur = pooled(exps, "select", chosen, weighted=True)[0]
-        elif (len(chosen) == 1 and chosen[0].name == rounds[0][0].name
-              and chosen[0].name not in fx.NUISANCE and cur**2 > 4 * floor2):
-            # the first effect alone took the second's share too: rescan it with each second
-            pair = _best_pair(exps, rounds[0], say, workers, known=fits, only_first=True)
-            gain2 = cur**2 - pair.select_nrmse**2 if pair else 0.0
-            if pair is None or gain2 < LATER_SHARE * cur**2:
-                reason += (f"; no second effect removes half of what is left (best {best.name}"
-                           f", also with {chosen[0].name}'s size scanned)")
-                break
-            rounds.append([pair])
-            chosen, cur = pair.model, pair.select_nrmse
-            reason = (f"{' + '.join(e.name for e in chosen)} remove together what "
-                      f"{chosen[0].name} alone could not")
         elif gain >= PAIR_SHARE * excess and not chosen:  # pairs: for the first step only
             pair = _best_pair(exps, fits, say, workers)
             gain2 = cur**2 - pair.select_nrmse**2 if pair else 0.0
