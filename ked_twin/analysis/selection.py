@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
@@ -239,19 +239,16 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
     return sel
 
 
-def _best_pair(exps, fits: list[Candidate], say, workers, known: Sequence[Candidate] = (),
-               only_first: bool = False) -> Candidate | None:
+def _best_pair(exps, fits: list[Candidate], say, workers) -> Candidate | None:
     """The best second effect on top of the best first one (every other candidate: effects
     that interact strongly need not help alone) and of the runner-up (the promising ones).
     The first effect fitted alone takes more than its share, so its size is scanned with the
     second refitted on each; the best two pairs are refined jointly, the better backfitted."""
     pairs: list[Candidate] = []
-    for k, first in enumerate(fits[:1 if only_first else 2]):
-        done = [c for c in known if c.base == first.model and c.error is None]
+    for k, first in enumerate(fits[:2]):
         others = [c.name for c in (fits if k == 0 else fits[:5]) if c.name != first.name
-                  and c.name not in fx.NUISANCE and c.name not in {d.name for d in done}]
-        new = _fit_all(exps, others, first.model, say, workers) + done
-        pairs += sorted(new, key=lambda c: c.select_nrmse)[:None if k == 0 else 1]
+                  and c.name not in fx.NUISANCE]
+        pairs += _fit_all(exps, others, first.model, say, workers)[:None if k == 0 else 1]
     pairs.sort(key=lambda c: c.select_nrmse)
     # ranked at the first effect's lone size, a pair says little: every pair whose second
     # effect is cheap to refit is scanned, the dearer ones only when they already rank well
