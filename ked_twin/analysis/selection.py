@@ -129,13 +129,19 @@ class Candidate:
         return (*self.base, self.effect)
 
 
-def fit_candidate(exps: list[Experiment], name: str, base: Effects) -> Candidate:
-    """Fit one effect on top of base on the fit cycles of every experiment."""
-    t0 = time.perf_counter()
+def _fit_view(exps: list[Experiment], base: Effects):
+    """What a fitter sees: the model with base underneath over every experiment (one View, or
+    a Stack weighted by scale), and the fit cycles' means it is fitted to."""
     views = [View(e.ev, base) for e in exps]
     s0 = exps[0].scale
     ev = views[0] if len(views) == 1 else Stack(views, [e.scale / s0 for e in exps])
-    target = np.concatenate([e.fit_mean / (e.scale / s0) for e in exps])
+    return ev, np.concatenate([e.fit_mean / (e.scale / s0) for e in exps])
+
+
+def fit_candidate(exps: list[Experiment], name: str, base: Effects) -> Candidate:
+    """Fit one effect on top of base on the fit cycles of every experiment."""
+    t0 = time.perf_counter()
+    ev, target = _fit_view(exps, base)
     e0 = ev.evals
     try:
         params = FITTERS[name](ev, target)
@@ -314,11 +320,7 @@ def _profile_scan(exps: list[Experiment], model: Effects, cheap: bool = False) -
 
 def _screened(exps: list[Experiment], name: str, base: Effect) -> Effect:
     """The effect sized by its fitter's cheap global stage on top of base."""
-    views = [View(e.ev, (base,)) for e in exps]
-    s0 = exps[0].scale
-    ev = views[0] if len(views) == 1 else Stack(views, [e.scale / s0 for e in exps])
-    target = np.concatenate([e.fit_mean / (e.scale / s0) for e in exps])
-    return Effect(name, SCREENS[name](ev, target))
+    return Effect(name, SCREENS[name](*_fit_view(exps, (base,))))
 
 
 def backfit(exps: list[Experiment], effects: Effects, sweeps: int = 4) -> Effects:
