@@ -123,7 +123,12 @@ def find_branches(m: Machine, rpm: float, p: np.ndarray | None = None,
                           steps_per_period=spp)
         b = Branch(ss, origin)
         a = b.mean_accel
-        if all(cycle_change(a, o.mean_accel) > SAME_BRANCH for o in found):
+        same = [k for k, o in enumerate(found) if cycle_change(a, o.mean_accel) <= SAME_BRANCH]
+        if not same:
             found.append(b)
+        elif b.change < found[same[0]].change:
+            # one branch reached twice: keep the steadier solve (a shooting can stall a hair
+            # off a speed where another start converges onto the same repeating cycle)
+            found[same[0]] = b
     found.sort(key=lambda b: (not b.periodic, b.change))
     return found

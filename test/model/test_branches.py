@@ -22,3 +22,18 @@ def test_single_branch_speed_gives_one_response():
     peak = max(bs[0].peaks)
     assert 1900 < peak < 2300  # MODEL.md: about 2100 rad/s^2 at 160 rpm
     assert np.isfinite(bs[0].x0).all()
+
+
+def test_a_stalled_shooting_is_replaced_by_a_converged_solve_of_the_same_cycle():
+    """At 160.4009 rpm (a nominal recording's measured speed) the shooting from the rigid state
+    stalls (its cycle changes by 3 %) a hair off a speed where it converges; the other starts
+    reach the same cycle and repeat it: the branch is that one, periodic, not the stall."""
+    from ked_twin.analysis.evaluation import STEPS
+    from ked_twin.model.integrate import steady_state
+
+    rpm = 160.40088391282484
+    stalled = steady_state(nominal(), rpm, steps_per_period=STEPS)
+    assert not stalled.periodic and stalled.change > 0.01  # the case this test is about
+    bs = find_branches(nominal(), rpm, spp=STEPS)
+    assert len(bs) == 1 and bs[0].periodic and bs[0].change < 0.005
+    assert bs[0].origin != "shooting from the rigid state"
