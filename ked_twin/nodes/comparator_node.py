@@ -29,6 +29,11 @@ uncertainty) goes to /diagnostics (`ked_comparator/auto_close_loop`, also once a
 the log. It never flaps: after an analysis the count starts again on cycles compared with the
 twin then in use, and two analyses are at least `auto_min_interval_s` apart; so a machine that
 drifts is re-fitted when its error creeps above warn again for a window.
+
+The twin follows `machine_config` on ked_params (`params_node`) as the sim does: learnt from
+/parameter_events naming it, run as ked_params answers (GetParameters). A set there, even to
+the value it already holds (`ros2 param set /ked_params machine_config ''`: back to nominal),
+replaces an adopted twin, so comparator and sim go back together.
 """
 
 from __future__ import annotations
@@ -48,9 +53,12 @@ from rcl_interfaces.msg import (
     FloatingPointRange,
     IntegerRange,
     ParameterDescriptor,
+    ParameterEvent,
     SetParametersResult,
 )
+from rcl_interfaces.srv import GetParameters
 from rclpy.node import Node
+from rclpy.parameter import parameter_value_to_python
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from sensor_msgs.msg import Imu, TimeReference
 from std_msgs.msg import Float64MultiArray, String
@@ -68,9 +76,11 @@ from ._cli import (
     machine_parameter,
     parser_for,
     run_node,
+    set_own,
     startup,
     why_not_in,
 )
+from .param_node import load_config
 
 DRAIN_MAX = 2000  # messages taken per wake-up at most, so timers still get their turn
 THRESHOLDS = ("warn_nrmse", "error_nrmse")  # runtime doubles, in [0, 100]
@@ -120,6 +130,9 @@ class ComparatorNode(Node):
                 description=f"{what}, in [{lo:g}, {hi:g}]",
                 floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi,
                                                          step=0.0)]))
+        P("params_node", "ked_params", ParameterDescriptor(
+            description="owner of machine_config, followed as the sim follows it (relative: in "
+                        "this node's namespace)", read_only=True))
         g = self.get_parameter
         self.machine = machine_parameter(self)
         self.n = int(g("points_per_cycle").value)
@@ -167,6 +180,16 @@ class ComparatorNode(Node):
         self.requests = 0  # close_loop analyses asked for: each report's request_id
         self._ids = threading.Lock()
         self.create_service(Trigger, "~/close_loop", self._on_close_loop)
+        # machine_config on params_node, as the sim takes it: an event is a hint, the value is
+        # what params_node answers; _config_in_use is None while an adopted twin runs
+        self.setting_own = False
+        self.params_node = self.resolve_service_name(str(g("params_node").value))
+        self._config_in_use: str | None = str(g("machine_config").value)
+        self._owner_config: str | None = None  # what params_node held when last asked
+        self._get_client = self.create_client(GetParameters, f"{self.params_node}/get_parameters")
+        self.create_subscription(ParameterEvent, "/parameter_events", self._on_param_event, 50)
+        self._config_fetched = False
+        self._fetch_timer = self.create_timer(0.2, self._fetch_config)
         # cutting is cheap and stays on the executor; the twin (shooting: ~0.1-0.5 s at a new
         # speed) runs in a worker so the subscriptions keep draining the DDS queues meanwhile
         self._work: queue.Queue = queue.Queue()
@@ -469,15 +492,14 @@ class ComparatorNode(Node):
                 twins = TwinCache(m)
                 rpm = 60.0 / (cycles[-1][1] - cycles[-1][0])
                 twins(rpm)  # computed here, so the next cycle is compared at once
-                self.machine, self.twins = m, twins
-                self._twin_gen += 1
-                self._recent.clear()
-                self._streak, self._streak_t0 = 0, None
-                outcome["adopted"], why = True, "adopted"
-                outcome["since_first_warn_s"] = (time.monotonic() - t_warn
-                                                 if t_warn is not None else None)
-                self.adoptions.append(outcome)
-                self.pub_adopted.publish(String(data=text))
+                if gen != self._twin_gen:  # machine_config was set meanwhile: it wins
+                    outcome["adopted"], why = False, "the twin changed during the analysis"
+                else:
+                    outcome["adopted"], why = True, "adopted"
+                    outcome["since_first_warn_s"] = (time.monotonic() - t_warn
+                                                     if t_warn is not None else None)
+                    self.adoptions.append(outcome)
+                    self.adopt(m, text, twins)
             self.last_auto = outcome
             names = " + ".join(f"{e['name']} {e['parameters']}" for e in effs) or "none"
             msg = (f"auto close_loop: {why}: effects {names}, nrmse {before:.3f} -> "
@@ -499,6 +521,73 @@ class ComparatorNode(Node):
             self.get_logger().error(f"auto close_loop failed: {e}")
         finally:
             self._analysing.release()
+
+    def _use_twin(self, m: Machine, twins: TwinCache | None = None) -> None:
+        """Compare with machine m from now on; the automatic count starts again on cycles
+        compared with it (older comparisons are not counted)."""
+        self.machine, self.twins = m, twins if twins is not None else TwinCache(m)
+        self._twin_gen += 1
+        self._recent.clear()
+        self._streak, self._streak_t0 = 0, None
+
+    def adopt(self, m: Machine, text: str, twins: TwinCache | None = None) -> None:
+        """Make machine m (its YAML text) this comparator's twin and publish it on
+        comparator/adopted_machine, for a sim that follows adopted machines."""
+        self._use_twin(m, twins)
+        self._config_in_use = None
+        self.pub_adopted.publish(String(data=text))
+
+    # --- machine_config on params_node, followed as the sim follows it ---------------------
+    def _fetch_config(self) -> None:
+        if self._config_fetched or not self._get_client.service_is_ready():
+            return
+        self._config_fetched = True
+        self._fetch_timer.cancel()
+        self._ask_config(None)
+
+    def _on_param_event(self, ev: ParameterEvent) -> None:
+        """An event naming params_node's machine_config is a hint (anyone can publish one):
+        the machine taken is the one params_node answers."""
+        if ev.node != self.params_node:
+            return
+        claims = [parameter_value_to_python(p.value)
+                  for p in (*ev.new_parameters, *ev.changed_parameters)
+                  if p.name == "machine_config"]
+        if claims and self._get_client.service_is_ready():
+            self._ask_config(claims[-1])
+
+    def _ask_config(self, claim: object) -> None:
+        fut = self._get_client.call_async(GetParameters.Request(names=["machine_config"]))
+        fut.add_done_callback(lambda f: self._config_answered(claim, f.result()))
+
+    def _config_answered(self, claim: object, res) -> None:
+        """Follow what params_node holds: a new value; the value an event said was set, also
+        when unchanged, if the twin in use is not that machine (an adopted one). The first
+        answer only when it names a machine other than the start-up one (as the sim)."""
+        if res is None or len(res.values) != 1:
+            return
+        held = parameter_value_to_python(res.values[0])
+        before, self._owner_config = self._owner_config, held
+        if before is None:
+            take = bool(held) and held != self.get_parameter("machine_config").value
+        else:
+            take = held != self._config_in_use and (claim == held or held != before)
+            if claim is not None and claim != held and held == before:
+                self.get_logger().warning(
+                    f"ignored /parameter_events saying {self.params_node} set machine_config="
+                    f"{claim!r}: it holds {held!r}", throttle_duration_sec=10.0)
+        if not take:
+            return
+        m, why = load_config(held)
+        if m is None:  # ked_params refuses these; keep the twin in use
+            self.get_logger().warning(f"ignored machine_config={held!r}: {why}")
+            return
+        self._use_twin(m)
+        self._config_in_use = str(held)
+        if held != self.get_parameter("machine_config").value:
+            set_own(self, "machine_config", str(held))  # shows the file the twin is
+        self.get_logger().info(f"twin: machine_config {held or '(nominal)'} of "
+                               f"{self.params_node}")
 
     def _diagnose_auto(self) -> None:
         """ked_comparator/auto_close_loop: the state and the last adoption, when it is on or

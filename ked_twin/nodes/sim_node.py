@@ -6,9 +6,10 @@ comes: /twin/rocker/accel (Imu, the virtual accelerometer), /twin/joint_states, 
 health on /diagnostics. Speed and flywheel inertia come from ked_params while it runs.
 
 The machine can change while it runs, without a restart or a jump in the signals: a new
-`machine_config` on ked_params (a YAML path, '' = nominal), or, with `follow_adopted_machine`,
-each machine the comparator adopts (comparator/adopted_machine, YAML, transient local). The
-twin switches at its next cycle boundary (alpha2 = 2 pi k), continuing from its state.
+`machine_config` on ked_params (a YAML path, '' = nominal; set again to the value it holds, it
+replaces an adopted machine), or, with `follow_adopted_machine`, each machine the comparator
+adopts (comparator/adopted_machine, YAML, transient local). The twin switches at its next cycle
+boundary (alpha2 = 2 pi k), continuing from its state.
 """
 
 from __future__ import annotations
@@ -146,6 +147,8 @@ class SimNode(Node):
         # (machine, where from, machine_config value): run from the next cycle boundary
         self._pending: tuple[Machine, str, str | None] | None = None
         self.machine_source = str(g("machine_config").value) or "(nominal)"
+        # the machine_config value the machine run (or pending) came from; None: adopted
+        self._towards_config: str | None = str(g("machine_config").value)
         self.machine_switches = 0
         if g("follow_adopted_machine").value:
             latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -194,8 +197,11 @@ class SimNode(Node):
         if res is not None and len(res.values) == len(names):
             held = {n: parameter_value_to_python(v) for n, v in zip(names, res.values,
                                                                      strict=True)}
+            again: set[str] = set()
             for n, v in held.items():
                 claim = self._claims.pop(n, None)
+                if n == "machine_config" and claim == v and v != self._towards_config:
+                    again.add(n)  # set again (to go back to it): an adopted machine runs
                 if claim is not None and claim != v and n not in self._ask_again:
                     self.get_logger().warning(
                         f"ignored /parameter_events saying {self.params_node} set {n}={claim!r}: "
@@ -205,7 +211,8 @@ class SimNode(Node):
             if mc is not None and "machine_config" not in self._owner_values and \
                     (not mc or mc == self.get_parameter("machine_config").value):
                 self._owner_values["machine_config"] = mc
-            self._apply((n, v) for n, v in held.items() if v != self._owner_values.get(n))
+            self._apply((n, v) for n, v in held.items()
+                        if v != self._owner_values.get(n) or n in again)
             self._owner_values.update(held)
         if self._ask_again:
             again, self._ask_again = sorted(self._ask_again), set()
@@ -241,6 +248,7 @@ class SimNode(Node):
         """Run machine m from the next cycle boundary on (a later request replaces it);
         config: the machine_config value it came from, if any."""
         self._pending = (m, source, config)
+        self._towards_config = config
         self.get_logger().info(f"machine {source}: switching at the next cycle boundary")
 
     def _apply(self, items) -> None:

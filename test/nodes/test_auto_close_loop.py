@@ -197,3 +197,26 @@ def test_sim_switches_machine_on_ked_params_and_back(tmp_path):
     for c0, c1 in itertools.pairwise(on_aug):
         peak = np.abs(c0["rocker_accel"]).max()
         assert abs(c1["rocker_accel"][0] - c0["rocker_accel"][-1]) < 0.1 * peak
+
+
+def test_machine_config_set_again_brings_comparator_and_sim_back_to_nominal():
+    """After an adoption (the comparator's twin, the sim following it), `ros2 param set
+    /ked_params machine_config ''`, the value ked_params already holds, brings both back to the
+    nominal machine: the comparator follows machine_config as the sim does."""
+    aug = machine_with_effects(nominal(), BELT)
+    with ros_context():
+        params = ParamNode(parameter_overrides=[Parameter("camshaft_speed_rpm", value=RPM)])
+        sim = SimNode(parameter_overrides=[Parameter("camshaft_speed_rpm", value=RPM),
+                                           Parameter("follow_adopted_machine", value=True)])
+        comp = comparator()
+        probe = Probe()
+        client = probe.create_client(SetParameters, "/ked_params/set_parameters")
+        with spinning(params, sim, comp, probe):
+            wait_for(lambda: sim._fetched and comp._config_fetched, 20, "ked_params reached")
+            comp.adopt(aug, yaml.safe_dump(aug.to_dict(), sort_keys=False))
+            wait_for(lambda: sim.machine_switches == 1, 10, "the sim following the adoption")
+            assert sim.machine.extra.get("effects")
+            assert set_param(client, "machine_config", "").successful
+            wait_for(lambda: not comp.machine.extra.get("effects"), 10, "the comparator's reset")
+            wait_for(lambda: sim.machine_switches == 2, 10, "the sim's reset")
+    assert comp.twins.m is comp.machine and not sim.machine.extra.get("effects")
