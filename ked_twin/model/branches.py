@@ -126,9 +126,9 @@ def find_branches(m: Machine, rpm: float, p: np.ndarray | None = None,
         same = [k for k, o in enumerate(found) if cycle_change(a, o.mean_accel) <= SAME_BRANCH]
         if not same:
             found.append(b)
-        elif b.change < found[same[0]].change:
-            # one branch reached twice: keep the steadier solve (a shooting can stall a hair
-            # off a speed where another start converges onto the same repeating cycle)
+        elif b.periodic and not found[same[0]].periodic:
+            # one branch reached twice: keep the solve that repeats (a shooting can stall a
+            # hair off a speed where another start converges onto the same cycle)
             found[same[0]] = b
     found.sort(key=lambda b: (not b.periodic, b.change))
     return found
