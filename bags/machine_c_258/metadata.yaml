@@ -3,34 +3,64 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 1897200128
+    nanoseconds: 1951600128
   files:
   - duration:
-      nanoseconds: 1897200128
-    message_count: 4752
+      nanoseconds: 1951600128
+    message_count: 4889
     path: machine_c_258.mcap
     starting_time:
-      nanoseconds_since_epoch: 1765015442360540160
-  message_count: 4752
+      nanoseconds_since_epoch: 1765062985959626240
+  message_count: 4889
   relative_file_paths:
   - machine_c_258.mcap
-  ros_distro: rosbags
+  ros_distro: jazzy
   starting_time:
-    nanoseconds_since_epoch: 1765015442360540160
+    nanoseconds_since_epoch: 1765062985959626240
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 4744
+  - message_count: 4880
     topic_metadata:
       name: /rocker/accel
-      offered_qos_profiles: []
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 4294967295
+          sec: 2147483647
+        depth: 5
+        durability: volatile
+        history: keep_last
+        lifespan:
+          nsec: 4294967295
+          sec: 2147483647
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 4294967295
+          sec: 2147483647
+        reliability: best_effort
       serialization_format: cdr
       type: sensor_msgs/msg/Imu
       type_description_hash: 
         RIHS01_7d9a00ff131080897a5ec7e26e315954b8eae3353c3f995c55faf71574000b5b
-  - message_count: 8
+  - message_count: 9
     topic_metadata:
       name: /camshaft/tacho
-      offered_qos_profiles: []
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 4294967295
+          sec: 2147483647
+        depth: 5
+        durability: volatile
+        history: keep_last
+        lifespan:
+          nsec: 4294967295
+          sec: 2147483647
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 4294967295
+          sec: 2147483647
+        reliability: best_effort
       serialization_format: cdr
       type: sensor_msgs/msg/TimeReference
       type_description_hash: 

@@ -3,34 +3,64 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 1551600128
+    nanoseconds: 1627600128
   files:
   - duration:
-      nanoseconds: 1551600128
-    message_count: 7769
+      nanoseconds: 1627600128
+    message_count: 8150
     path: nominal_400.db3
     starting_time:
-      nanoseconds_since_epoch: 1765093550512699136
-  message_count: 7769
+      nanoseconds_since_epoch: 1765011328172101632
+  message_count: 8150
   relative_file_paths:
   - nominal_400.db3
-  ros_distro: rosbags
+  ros_distro: jazzy
   starting_time:
-    nanoseconds_since_epoch: 1765093550512699136
+    nanoseconds_since_epoch: 1765011328172101632
   storage_identifier: sqlite3
   topics_with_message_count:
-  - message_count: 7759
+  - message_count: 8139
     topic_metadata:
       name: /rocker/accel
-      offered_qos_profiles: []
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 4294967295
+          sec: 2147483647
+        depth: 5
+        durability: volatile
+        history: keep_last
+        lifespan:
+          nsec: 4294967295
+          sec: 2147483647
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 4294967295
+          sec: 2147483647
+        reliability: best_effort
       serialization_format: cdr
       type: sensor_msgs/msg/Imu
       type_description_hash: 
         RIHS01_7d9a00ff131080897a5ec7e26e315954b8eae3353c3f995c55faf71574000b5b
-  - message_count: 10
+  - message_count: 11
     topic_metadata:
       name: /camshaft/tacho
-      offered_qos_profiles: []
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 4294967295
+          sec: 2147483647
+        depth: 5
+        durability: volatile
+        history: keep_last
+        lifespan:
+          nsec: 4294967295
+          sec: 2147483647
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 4294967295
+          sec: 2147483647
+        reliability: best_effort
       serialization_format: cdr
       type: sensor_msgs/msg/TimeReference
       type_description_hash: 
