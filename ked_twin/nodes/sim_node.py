@@ -9,7 +9,8 @@ The machine can change while it runs, without a restart or a jump in the signals
 `machine_config` on ked_params (a YAML path, '' = nominal; set again to the value it holds, it
 replaces an adopted machine), or, with `follow_adopted_machine`, each machine the comparator
 adopts (comparator/adopted_machine, YAML, transient local). The twin switches at its next cycle
-boundary (alpha2 = 2 pi k), continuing from its state.
+boundary (alpha2 = 2 pi k), continuing from its state. An adopted machine runs with its own J2
+and sets ked_params' flywheel_inertia to it, so flywheel_inertia and model.J2 say what runs.
 """
 
 from __future__ import annotations
@@ -21,9 +22,9 @@ from collections import deque
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterEvent
-from rcl_interfaces.srv import GetParameters
+from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.node import Node
-from rclpy.parameter import parameter_value_to_python
+from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from sensor_msgs.msg import Imu, JointState, TimeReference
 from std_msgs.msg import Float64MultiArray, String
@@ -156,6 +157,7 @@ class SimNode(Node):
                                      latched)
         self.create_subscription(ParameterEvent, "/parameter_events", self._on_param_event, 50)
         self._get_client = self.create_client(GetParameters, f"{self.params_node}/get_parameters")
+        self._set_client = self.create_client(SetParameters, f"{self.params_node}/set_parameters")
         self._fetched = False
         self._asking = False
         self._ask_again: set[str] = set()
@@ -314,11 +316,38 @@ class SimNode(Node):
         J2 = float(self.runner.sim.p[d.J2])
         if self.get_parameter("flywheel_inertia").value != J2:
             set_own(self, "flywheel_inertia", J2)
+        if config is None:  # adopted: params_node's machine_config did not bring this J2
+            self._tell_owner_J2(J2)
         if config is not None and config != self.get_parameter("machine_config").value:
             set_own(self, "machine_config", config)  # shows the file this twin runs
         names = [e["name"] for e in m.extra.get("effects") or []]
         self.get_logger().info(f"machine switched at t={self.runner.t:.3f} s ({source}): "
                                f"effects {', '.join(names) or 'none'}")
+
+    def _tell_owner_J2(self, J2: float) -> None:
+        """An adopted machine runs with its own J2 (fitted with it: a flywheel_change, or the
+        comparator's machine's), as a machine_config brings its J2 to params_node; so tell
+        params_node, whose flywheel_inertia and model.J2 then say what this twin runs."""
+        if self._owner_values.get("flywheel_inertia") == J2:
+            return
+        if not self._set_client.service_is_ready():
+            self.get_logger().warning(f"{self.params_node} does not answer: its flywheel_inertia "
+                                      f"is not this twin's J2 {J2:g} (an adopted machine's)")
+            return
+        req = SetParameters.Request(parameters=[
+            Parameter("flywheel_inertia", value=J2).to_parameter_msg()])
+        fut = self._set_client.call_async(req)
+        fut.add_done_callback(lambda f: self._owner_told(J2, f.result()))
+
+    def _owner_told(self, J2: float, res) -> None:
+        ok = res is not None and len(res.results) == 1 and res.results[0].successful
+        if ok:
+            self.get_logger().info(f"{self.params_node} flywheel_inertia -> {J2:g} (the adopted "
+                                   f"machine's J2)")
+        else:
+            why = res.results[0].reason if res is not None and res.results else "no answer"
+            self.get_logger().warning(f"{self.params_node} refused flywheel_inertia={J2:g} (the "
+                                      f"adopted machine's J2): {why}")
 
     def _tick(self) -> None:
         now = self._now()

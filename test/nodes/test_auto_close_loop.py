@@ -220,3 +220,26 @@ def test_machine_config_set_again_brings_comparator_and_sim_back_to_nominal():
             wait_for(lambda: not comp.machine.extra.get("effects"), 10, "the comparator's reset")
             wait_for(lambda: sim.machine_switches == 2, 10, "the sim's reset")
     assert comp.twins.m is comp.machine and not sim.machine.extra.get("effects")
+
+
+def test_an_adopted_machine_brings_its_J2_to_ked_params():
+    """The sim following an adopted machine runs its J2 (here a fitted flywheel_change) and
+    tells ked_params: flywheel_inertia, model.J2 and the sim's J2 never disagree."""
+    J2 = 0.2
+    aug = machine_with_effects(nominal(), Effect("flywheel_change", {"J2": J2}))
+    with ros_context():
+        params = ParamNode(parameter_overrides=[Parameter("camshaft_speed_rpm", value=RPM)])
+        sim = SimNode(parameter_overrides=[Parameter("camshaft_speed_rpm", value=RPM),
+                                           Parameter("follow_adopted_machine", value=True)])
+        probe = Probe()
+        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        pub = probe.create_publisher(String, "/comparator/adopted_machine", latched)
+        with spinning(params, sim, probe):
+            wait_for(lambda: sim._fetched, 20, "ked_params reached")
+            assert params.get_parameter("flywheel_inertia").value != J2
+            pub.publish(String(data=yaml.safe_dump(aug.to_dict(), sort_keys=False)))
+            wait_for(lambda: sim.machine_switches == 1, 10, "the sim following the adoption")
+            wait_for(lambda: params.get_parameter("flywheel_inertia").value == J2, 10,
+                     "ked_params told the adopted J2")
+            assert params.get_parameter("model.J2").value == J2
+            assert float(sim.runner.sim.p[1]) == J2 == sim.get_parameter("flywheel_inertia").value
