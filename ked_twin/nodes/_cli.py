@@ -7,7 +7,9 @@ import math
 import re
 import signal
 import sys
-from collections.abc import Callable, Iterable
+import textwrap
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
 
 import rclpy
 from rcl_interfaces.msg import (
@@ -36,6 +38,29 @@ except ImportError:  # pragma: no cover - another rclpy layout
 from ..model.machine import ConfigError, Machine, load_machine
 
 SPIN_WAIT_S = 0.25  # s, the longest a node waits before it rechecks for shutdown
+
+
+@dataclass(frozen=True)
+class Decl:
+    """One parameter as a node declares it (declare_table) and --help shows it: one table per
+    node, so the help cannot leave out or misstate what the node declares."""
+
+    name: str
+    default: object
+    descriptor: ParameterDescriptor
+    check: Callable[[str, object], str | None] | None = None
+    default_text: str = ""  # --help's word for a default the node finds out (the machine's)
+
+
+# what rclpy declares on every node by itself (shown by --help too)
+ROS_OWN = (
+    Decl("use_sim_time", False, ParameterDescriptor(
+        description="rclpy's: run on /clock (a bag_player --clock) instead of the wall clock")),
+    Decl("start_type_description_service", True, ParameterDescriptor(
+        description="rclpy's: offer ~/get_type_description", read_only=True)),
+)
+MACHINE_CONFIG = Decl("machine_config", "", ParameterDescriptor(
+    description="machine YAML ('' = the nominal machine)", read_only=True))
 
 
 class _Stop:
@@ -234,11 +259,67 @@ def owned_by(node: Node, owner: str,
     return refuse
 
 
-def parser_for(prog: str, description: str) -> argparse.ArgumentParser:
-    return argparse.ArgumentParser(
-        prog=prog, description=description,
-        epilog="ROS arguments go after --ros-args (e.g. -p name:=value, -r from:=to, "
+def declare_table(node: Node, table: Iterable[Decl], skip: Iterable[str] = ()) -> None:
+    """Declare the table's parameters in its order (see declare), but those in skip: the node
+    declares them itself, with the same Decl (declare_one), once their default is known."""
+    left_out = set(skip)
+    for p in table:
+        if p.name not in left_out:
+            declare(node, p.name, p.default, p.descriptor, p.check)
+
+
+def declare_one(node: Node, table: Iterable[Decl], name: str,
+                default: object | None = None) -> Parameter:
+    """Declare parameter name of the table, with another default if given (the machine's J2)."""
+    p = next(p for p in table if p.name == name)
+    return declare(node, name, p.default if default is None else default, p.descriptor, p.check)
+
+
+_TYPES = {bool: "bool", int: "integer", float: "double", str: "string"}
+
+
+def describe(p: Decl) -> str:
+    """One parameter for --help: name (type, default, range, start-up/runtime): description."""
+    d = p.descriptor
+    facts = [_TYPES.get(type(p.default), type(p.default).__name__),
+             f"default {p.default_text or repr(p.default)}"]
+    if d.floating_point_range:
+        r = d.floating_point_range[0]
+        facts.append(f"range [{r.from_value:g}, {r.to_value:g}]")
+    elif d.integer_range:
+        r = d.integer_range[0]
+        facts.append(f"range [{r.from_value}, {r.to_value}]")
+    facts.append("read-only" if d.read_only else "settable while it runs")
+    text = f"{p.name} ({', '.join(facts)}): {d.description}"
+    if d.additional_constraints:
+        text += f"; {d.additional_constraints}"
+    return textwrap.fill(text, 98, initial_indent="  ", subsequent_indent="      ")
+
+
+def help_text(parameters: Sequence[Decl] = (),
+              interfaces: Sequence[tuple[str, str, str, str]] = ()) -> str:
+    """The parameters (the node's table, then rclpy's own) and the interfaces, each
+    (kind, name, type, what), as --help's epilog."""
+    out = []
+    if parameters:
+        out.append("parameters (-p NAME:=VALUE after --ros-args; read-only ones only there, "
+                   "the others also by ros2 param set):")
+        out += [describe(p) for p in (*parameters, *ROS_OWN)]
+    if interfaces:
+        out.append("topics and services (relative names: in the node's namespace):")
+        out += [textwrap.fill(f"{kind} {name} ({typ}): {what}", 98, initial_indent="  ",
+                              subsequent_indent="      ") for kind, name, typ, what in interfaces]
+    out.append("ROS arguments go after --ros-args (e.g. -p name:=value, -r from:=to, "
                "--params-file FILE).")
+    return "\n".join(out)
+
+
+def parser_for(prog: str, description: str, parameters: Sequence[Decl] = (),
+               interfaces: Sequence[tuple[str, str, str, str]] = ()) -> argparse.ArgumentParser:
+    """The node's argument parser; --help lists its parameters and interfaces (help_text)."""
+    return argparse.ArgumentParser(
+        prog=prog, description=description, epilog=help_text(parameters, interfaces),
+        formatter_class=argparse.RawDescriptionHelpFormatter)
 
 
 def machine_parameter(node: Node) -> Machine:
@@ -246,8 +327,7 @@ def machine_parameter(node: Node) -> Machine:
 
     A file that cannot be used is one logged line and exit status 2, not a traceback.
     """
-    node.declare_parameter("machine_config", "", ParameterDescriptor(
-        description="machine YAML ('' = the nominal machine)", read_only=True))
+    declare_one(node, (MACHINE_CONFIG,), "machine_config")
     try:
         return load_machine(node.get_parameter("machine_config").value or None)
     except ConfigError as e:

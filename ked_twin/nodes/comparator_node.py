@@ -71,7 +71,9 @@ from ..analysis.stream import EXPECTED, CycleStream
 from ..model.machine import ConfigError, Machine, machine_from_dict
 from . import messages as msgs
 from ._cli import (
-    declare,
+    MACHINE_CONFIG,
+    Decl,
+    declare_table,
     integers_as_doubles,
     machine_parameter,
     parser_for,
@@ -101,38 +103,65 @@ JUMPS_BACK_MAX = 50  # time jumps back in the health's recent_s: more is two int
 LOG_EVERY_S = 10.0  # an input problem that lasts is logged again this often
 
 
+
+
+def _range(lo: float, hi: float) -> list[FloatingPointRange]:
+    return [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
+
+
+PARAMETERS = (  # what the node declares, in this order, and what --help lists
+    Decl("points_per_cycle", 720, startup("comparison grid per cycle", 16, 100000)),
+    *(Decl(name, default, ParameterDescriptor(
+        description=f"NRMSE above which a cycle is {what}, in [0, 100]",
+        floating_point_range=_range(0.0, 100.0)))
+      for name, default, what in (("warn_nrmse", 0.2, "WARN"), ("error_nrmse", 0.5, "ERROR"))),
+    Decl("window_cycles", 10, startup("cycles ~/close_loop analyses", 2, 1000)),
+    Decl("augmented_config_path", "", ParameterDescriptor(
+        description="file for the augmented machine ('' = publish only), in an existing "
+                    "directory")),
+    Decl("auto_close_loop", False, ParameterDescriptor(
+        description="run the analysis by itself when the error stays above warn_nrmse, and "
+                    "adopt the augmented machine it finds")),
+    Decl("auto_window_cycles", 8, ParameterDescriptor(
+        description="compared cycles above warn_nrmse that start an automatic analysis (of "
+                    "those cycles)",
+        integer_range=[IntegerRange(from_value=3, to_value=AUTO_MAX_CYCLES, step=1)])),
+    *(Decl(name, default, ParameterDescriptor(description=f"{what}, in [{lo:g}, {hi:g}]",
+                                              floating_point_range=_range(lo, hi)))
+      for name, (default, lo, hi, what) in AUTO_DOUBLES.items()),
+    Decl("params_node", "ked_params", ParameterDescriptor(
+        description="owner of machine_config, followed as the sim follows it (relative: in "
+                    "this node's namespace)", read_only=True)),
+    MACHINE_CONFIG,
+)
+INTERFACES = (  # (kind, name, type, what) for --help
+    ("subscribes", "rocker/accel", "sensor_msgs/Imu", "the machine's accelerometer, SENSOR_DATA"),
+    ("subscribes", "camshaft/tacho", "sensor_msgs/TimeReference", "its tachometer, SENSOR_DATA"),
+    ("subscribes", "/parameter_events", "rcl_interfaces/ParameterEvent",
+     "params_node's machine_config, as a hint"),
+    ("publishes", "comparator/cycle_error", "std_msgs/Float64MultiArray",
+     "t_start, rpm, nrmse, rms_error, peak_error per cycle"),
+    ("publishes", "comparator/residual", "std_msgs/Float64MultiArray",
+     "measured, twin, residual per cycle"),
+    ("publishes", "comparator/close_loop", "std_msgs/String", "the JSON report, transient local"),
+    ("publishes", "comparator/augmented_machine", "std_msgs/String",
+     "YAML, transient local"),
+    ("publishes", "comparator/adopted_machine", "std_msgs/String",
+     "each machine auto_close_loop adopts: YAML, transient local"),
+    ("publishes", "/diagnostics", "diagnostic_msgs/DiagnosticArray",
+     "ked_comparator, /input, /close_loop, /auto_close_loop"),
+    ("serves", "~/close_loop", "std_srvs/Trigger", "close_loop's analysis of window_cycles"),
+    ("calls", "<params_node>/get_parameters", "rcl_interfaces/GetParameters", "machine_config"),
+)
+
+
 class ComparatorNode(Node):
     def __init__(self, **node_kwargs) -> None:
         super().__init__("ked_comparator", **node_kwargs)
-        def P(name, default, desc):  # integers taken for doubles, ranges checked
-            return declare(self, name, default, desc)
         self.add_pre_set_parameters_callback(integers_as_doubles((*THRESHOLDS, *AUTO_DOUBLES)))
         self.add_on_set_parameters_callback(self._check_params)
-        P("points_per_cycle", 720, startup("comparison grid per cycle", 16, 100000))
-        for name, default, what in (("warn_nrmse", 0.2, "WARN"), ("error_nrmse", 0.5, "ERROR")):
-            P(name, default, ParameterDescriptor(
-                description=f"NRMSE above which a cycle is {what}, in [0, 100]",
-                floating_point_range=[FloatingPointRange(from_value=0.0, to_value=100.0,
-                                                         step=0.0)]))
-        P("window_cycles", 10, startup("cycles ~/close_loop analyses", 2, 1000))
-        P("augmented_config_path", "", ParameterDescriptor(
-            description="file for the augmented machine ('' = publish only), in an existing "
-                        "directory"))
-        P("auto_close_loop", False, ParameterDescriptor(
-            description="run the analysis by itself when the error stays above warn_nrmse, and "
-                        "adopt the augmented machine it finds"))
-        P("auto_window_cycles", 8, ParameterDescriptor(
-            description="compared cycles above warn_nrmse that start an automatic analysis "
-                        "(of those cycles)",
-            integer_range=[IntegerRange(from_value=3, to_value=AUTO_MAX_CYCLES, step=1)]))
-        for name, (default, lo, hi, what) in AUTO_DOUBLES.items():
-            P(name, default, ParameterDescriptor(
-                description=f"{what}, in [{lo:g}, {hi:g}]",
-                floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi,
-                                                         step=0.0)]))
-        P("params_node", "ked_params", ParameterDescriptor(
-            description="owner of machine_config, followed as the sim follows it (relative: in "
-                        "this node's namespace)", read_only=True))
+        # integers taken for doubles, ranges checked
+        declare_table(self, PARAMETERS, skip=("machine_config",))
         g = self.get_parameter
         self.machine = machine_parameter(self)
         self.n = int(g("points_per_cycle").value)
@@ -674,7 +703,8 @@ class ComparatorNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    parser = parser_for("comparator_node", "ked_comparator: measured cycles against the twin.")
+    parser = parser_for("comparator_node", "ked_comparator: measured cycles against the twin.",
+                        PARAMETERS, INTERFACES)
     sys.exit(run_node(lambda _ns: ComparatorNode(), parser, args))
 
 

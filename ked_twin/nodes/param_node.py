@@ -27,7 +27,8 @@ from rclpy.parameter import Parameter
 
 from ..model.machine import ConfigError, Machine, load_machine
 from ._cli import (
-    declare,
+    Decl,
+    declare_one,
     integers_as_doubles,
     parser_for,
     run_node,
@@ -71,13 +72,34 @@ def check_runtime(name: str, value: object) -> str | None:
     return why_not_in(name, value, lo, hi, unit, lo_open=True)
 
 
+PARAMETERS = (  # what the node declares, in this order, and what --help lists
+    Decl("machine_config", "", ParameterDescriptor(
+        description="machine YAML ('' = the nominal machine); settable while it runs: the sim "
+                    "switches at its next cycle boundary")),
+    *(Decl(n, RUNTIME[n][0], runtime_descriptor(n), check_runtime,
+           "the machine's J2 (0.0922 nominal)" if n == "flywheel_inertia" else "")
+      for n in RUNTIME),
+    # model.*: the machine in use, never a value of its own (a params file or -p cannot set
+    # them); model.J2 is flywheel_inertia, changed with it
+    *(Decl(f"model.{f}", 0.0, ParameterDescriptor(
+        read_only=True, description=("the machine's J2 in use: follows flywheel_inertia"
+                                     if f == "J2" else "the machine's (machine_config)"),
+        additional_constraints="shows the machine in use: never set, not even at start-up"),
+        default_text="the machine's") for f in MODEL_FIELDS),
+)
+INTERFACES = (
+    ("serves", "~/get_parameters, ~/set_parameters, ...", "rcl_interfaces",
+     "the parameter services every node has: the runtime parameters live here"),
+    ("publishes", "/parameter_events", "rcl_interfaces/ParameterEvent", "each set, as rclpy does"),
+)
+
+
+
 class ParamNode(Node):
     def __init__(self, **node_kwargs) -> None:
         super().__init__("ked_params", **node_kwargs)
         self.setting_own = False
-        self.declare_parameter("machine_config", "", ParameterDescriptor(
-            description="machine YAML ('' = the nominal machine); settable while it runs: the "
-                        "sim switches at its next cycle boundary"))
+        declare_one(self, PARAMETERS, "machine_config")
         m, why = load_config(self.get_parameter("machine_config").value)
         if m is None:
             self.get_logger().error(str(why))
@@ -86,10 +108,8 @@ class ParamNode(Node):
         self._loaded: Machine | None = None  # the machine_config being set, loaded once
         self.add_pre_set_parameters_callback(integers_as_doubles(RUNTIME))
         self.add_on_set_parameters_callback(self._validate)
-        for name, (default, *_rest) in RUNTIME.items():
-            if name == "flywheel_inertia":
-                default = m.J2
-            declare(self, name, default, runtime_descriptor(name), check_runtime)
+        for name in RUNTIME:
+            declare_one(self, PARAMETERS, name, m.J2 if name == "flywheel_inertia" else None)
         # model.*: the machine in use, never a value of its own. A params file or -p cannot set
         # them (ignored, said once); model.J2 is flywheel_inertia, changed with it.
         given = sorted(n for n in self._parameter_overrides if n.startswith("model."))
@@ -98,12 +118,11 @@ class ParamNode(Node):
                 f"ignored {', '.join(given)}: model.* shows the machine in use (machine_config); "
                 f"J2 is set through flywheel_inertia")
         J2 = self.get_parameter("flywheel_inertia").value
-        for f in MODEL_FIELDS:
-            v = J2 if f == "J2" else float(getattr(m, f))
-            self.declare_parameter(f"model.{f}", v, ParameterDescriptor(
-                read_only=True, description=("the machine's J2 in use: follows flywheel_inertia"
-                                             if f == "J2" else "the machine's (machine_config)")),
-                ignore_override=True)
+        for p in PARAMETERS:
+            if p.name.startswith("model."):
+                f = p.name.removeprefix("model.")
+                v = J2 if f == "J2" else float(getattr(m, f))
+                self.declare_parameter(p.name, v, p.descriptor, ignore_override=True)
         self.add_post_set_parameters_callback(self._follow)
 
     def _validate(self, params: list[Parameter]) -> SetParametersResult:
@@ -134,7 +153,8 @@ class ParamNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    parser = parser_for("param_node", "ked_params: the twin's runtime parameters.")
+    parser = parser_for("param_node", "ked_params: the twin's runtime parameters.", PARAMETERS,
+                        INTERFACES)
     sys.exit(run_node(lambda _ns: ParamNode(), parser, args))
 
 

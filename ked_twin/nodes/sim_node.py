@@ -36,7 +36,10 @@ from ..model.machine import ConfigError, Machine, machine_from_dict
 from ..model.runner import Runner
 from . import messages as msgs
 from ._cli import (
-    declare,
+    MACHINE_CONFIG,
+    Decl,
+    declare_one,
+    declare_table,
     machine_parameter,
     owned_by,
     parser_for,
@@ -50,6 +53,53 @@ from .param_node import RUNTIME, check_runtime, load_config
 SAMPLE_COLS = ("ddgamma5", "alpha2", "dalpha2", "gamma5", "dgamma5")
 PUBLISH_PERIOD_S = 0.005  # s between wake-ups: 10 samples at a time at 2 kHz
 TWO_PI = 2.0 * np.pi
+
+
+def mirror_descriptor(name: str) -> ParameterDescriptor:
+    """A runtime parameter as this twin runs it: set on params_node, shown here."""
+    _d, lo, hi, unit = RUNTIME[name]
+    return ParameterDescriptor(
+        description=f"{unit}, in ({lo:g}, {hi:g}]: what this twin runs (towards); owned by "
+                    f"params_node",
+        additional_constraints="set it on params_node (ked_params); refused here",
+        floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi, step=0.0)])
+
+
+PARAMETERS = (  # what the node declares, in this order, and what --help lists
+    Decl("sample_rate_hz", 2000.0, startup("Hz, published samples", 1.0, 50000.0)),
+    Decl("points_per_cycle", 720, startup("cam-angle grid of /twin/cycle", 16, 100000)),
+    Decl("chunk_s", 0.05, startup("s of model computed at a time", 0.001, 1.0)),
+    Decl("lead_s", 0.1, startup("s computed ahead of the clock", 0.0, 5.0)),
+    Decl("publish_period_s", PUBLISH_PERIOD_S, startup(
+        "s between wake-ups; the samples due by then go out together, stamps unchanged",
+        1e-4, 0.1)),
+    Decl("speed_ramp_rpm_per_s", 200.0, startup("rpm/s, the drive's ramp", 1.0, 1e5)),
+    Decl("params_node", "ked_params", ParameterDescriptor(
+        description="owner of the runtime parameters (relative: in this node's namespace)",
+        read_only=True)),
+    Decl("follow_adopted_machine", False, ParameterDescriptor(
+        description="run each machine the comparator adopts (comparator/adopted_machine)",
+        read_only=True)),
+    MACHINE_CONFIG,
+    *(Decl(n, RUNTIME[n][0], mirror_descriptor(n), check_runtime,
+           "the machine's J2 (0.0922 nominal)" if n == "flywheel_inertia" else "")
+      for n in RUNTIME),
+)
+INTERFACES = (  # (kind, name, type, what) for --help
+    ("publishes", "twin/rocker/accel", "sensor_msgs/Imu", "the virtual accelerometer"),
+    ("publishes", "twin/joint_states", "sensor_msgs/JointState", "camshaft and rocker"),
+    ("publishes", "twin/camshaft/tacho", "sensor_msgs/TimeReference", "one a cycle"),
+    ("publishes", "twin/cycle", "std_msgs/Float64MultiArray", "the cycle on a cam-angle grid"),
+    ("publishes", "/diagnostics", "diagnostic_msgs/DiagnosticArray", "ked_sim once a second"),
+    ("subscribes", "comparator/adopted_machine", "std_msgs/String",
+     "with follow_adopted_machine: YAML, transient local"),
+    ("subscribes", "/parameter_events", "rcl_interfaces/ParameterEvent",
+     "params_node's sets, as hints"),
+    ("calls", "<params_node>/get_parameters", "rcl_interfaces/GetParameters",
+     "the values it runs"),
+    ("calls", "<params_node>/set_parameters", "rcl_interfaces/SetParameters",
+     "flywheel_inertia of an adopted machine"),
+)
 
 
 def to_cycle_boundary(runner: Runner, chunk: float) -> float:
@@ -87,30 +137,16 @@ class SimNode(Node):
     def __init__(self, **node_kwargs) -> None:
         super().__init__("ked_sim", **node_kwargs)
         self.setting_own = False
-
-        def P(name, default, desc):  # integers taken for doubles, ranges checked
-            return declare(self, name, default, desc)
-        P("sample_rate_hz", 2000.0, startup("Hz, published samples", 1.0, 50000.0))
-        P("points_per_cycle", 720, startup("cam-angle grid of /twin/cycle", 16, 100000))
-        P("chunk_s", 0.05, startup("s of model computed at a time", 0.001, 1.0))
-        P("lead_s", 0.1, startup("s computed ahead of the clock", 0.0, 5.0))
-        P("publish_period_s", PUBLISH_PERIOD_S, startup(
-            "s between wake-ups; the samples due by then go out together, stamps unchanged",
-            1e-4, 0.1))
-        P("speed_ramp_rpm_per_s", 200.0, startup("rpm/s, the drive's ramp", 1.0, 1e5))
-        P("params_node", "ked_params", ParameterDescriptor(
-            description="owner of the runtime parameters (relative: in this node's namespace)",
-            read_only=True))
-        P("follow_adopted_machine", False, ParameterDescriptor(
-            description="run each machine the comparator adopts (comparator/adopted_machine)",
-            read_only=True))
+        # integers taken for doubles, ranges checked; machine_config and the runtime mirrors
+        # below (the flywheel's default is the machine's J2)
+        declare_table(self, PARAMETERS, skip=("machine_config", *RUNTIME))
         g = self.get_parameter
         self.machine = machine_parameter(self)
         # fully qualified, as /parameter_events names it: /line2/m7/ked_params under __ns
         self.params_node = self.resolve_service_name(str(g("params_node").value))
         # the runtime parameters as this twin runs them: set on params_node, shown here (a
         # start-up value is where the twin starts until params_node answers)
-        self._mirror("camshaft_speed_rpm", 160.0)
+        declare_one(self, PARAMETERS, "camshaft_speed_rpm")
         self.fs = float(g("sample_rate_hz").value)
         self.n_cycle = int(g("points_per_cycle").value)
         self.chunk = float(g("chunk_s").value)
@@ -118,7 +154,7 @@ class SimNode(Node):
         rpm0 = float(g("camshaft_speed_rpm").value)
         self.runner = Runner(self.machine, rpm0, float(g("speed_ramp_rpm_per_s").value))
         J2 = float(self.runner.sim.p[d.J2])  # the machine's, with any effect its file carries
-        self._mirror("flywheel_inertia", J2)
+        declare_one(self, PARAMETERS, "flywheel_inertia", J2)
         if g("flywheel_inertia").value != J2:
             self.runner.set_J2(float(g("flywheel_inertia").value))
         self.add_on_set_parameters_callback(owned_by(self, self.params_node, RUNTIME))
@@ -168,16 +204,6 @@ class SimNode(Node):
         self.create_timer(0.2, self._fetch_params)
 
     # --- runtime parameters, owned by ked_params -------------------------------------------
-    def _mirror(self, name: str, default: float) -> None:
-        """Declare runtime parameter name as this twin runs it: set on params_node, shown here
-        (a start-up value is where the twin starts until params_node answers)."""
-        _d, lo, hi, unit = RUNTIME[name]
-        declare(self, name, default, ParameterDescriptor(
-            description=f"{unit}: what this twin runs (towards); owned by {self.params_node}",
-            additional_constraints=f"set it on {self.params_node}; refused here",
-            floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]),
-            check_runtime)
-
     def _fetch_params(self) -> None:
         if self._fetched or not self._get_client.service_is_ready():
             return
@@ -409,7 +435,8 @@ class SimNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    parser = parser_for("sim_node", "ked_sim: the twin in real time; see INTERFACE.md.")
+    parser = parser_for("sim_node", "ked_sim: the twin in real time; see INTERFACE.md.",
+                        PARAMETERS, INTERFACES)
     sys.exit(run_node(lambda _ns: SimNode(), parser, args))
 
 

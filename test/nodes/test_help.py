@@ -1,0 +1,35 @@
+"""--help of each node lists every parameter the node declares (its names read from a live
+node, not written here) and every topic it publishes or subscribes to."""
+
+import importlib
+import subprocess
+import sys
+
+import pytest
+
+from .rosutil import ros_context
+
+pytestmark = pytest.mark.ros
+NODES = {"sim_node": "SimNode", "param_node": "ParamNode", "comparator_node": "ComparatorNode"}
+
+
+@pytest.mark.parametrize("module", NODES)
+def test_help_lists_what_the_node_declares(module):
+    p = subprocess.run([sys.executable, "-m", f"ked_twin.nodes.{module}", "--help"],
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 0, p.stderr
+    cls = getattr(importlib.import_module(f"ked_twin.nodes.{module}"), NODES[module])
+    with ros_context():
+        node = cls()
+        try:
+            params = sorted(node._parameters)
+            topics = {e.topic_name for e in (*node.publishers, *node.subscriptions)}
+        finally:
+            node.destroy_node()
+    assert len(params) > 2
+    missing = [n for n in params if f"  {n} (" not in p.stdout]
+    assert not missing, f"declared but not in --help: {missing}"
+    listed = [t for t in topics - {"/rosout"}
+              if f" {t} (" not in p.stdout and f" {t.lstrip('/')} (" not in p.stdout]
+    assert not listed, f"topics not in --help: {listed}"
+    assert "range [" in p.stdout
