@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import hashlib
 import math
+import os
 import re
 import signal
 import sys
@@ -38,6 +40,19 @@ except ImportError:  # pragma: no cover - another rclpy layout
 from ..model.machine import ConfigError, Machine, load_machine
 
 SPIN_WAIT_S = 0.25  # s, the longest a node waits before it rechecks for shutdown
+ANNOUNCE_PERIOD_NS = 250_000_000  # a participant's announcement period (Fast DDS's is 3 s)
+FAST_DDS_PROFILE = f"""<?xml version="1.0" encoding="UTF-8" ?>
+<!-- ked_twin: announce the participant every 0.25 s (Fast DDS: 3 s); see _cli.fast_discovery -->
+<dds xmlns="http://www.eprosima.com">
+  <profiles>
+    <participant profile_name="ked_twin_participant" is_default_profile="true">
+      <rtps><builtin><discovery_config>
+        <leaseAnnouncement><sec>0</sec><nanosec>{ANNOUNCE_PERIOD_NS}</nanosec></leaseAnnouncement>
+      </discovery_config></builtin></rtps>
+    </participant>
+  </profiles>
+</dds>
+"""
 
 
 @dataclass(frozen=True)
@@ -83,6 +98,46 @@ class _Stop:
             signal.signal(sig, self)
 
 
+def fast_discovery() -> str | None:
+    """Have Fast DDS announce this process's participant every 0.25 s, not every 3 s; the
+    profile file used, or None (another RMW, or a profile of the user's own, is left alone).
+
+    A participant that joins later (a recorder, `ros2 topic echo`) is, about one time in four,
+    not answered at once on loopback: it learns of the twin's participant only at that one's
+    next periodic announcement, so it saw nothing for up to 3 s (the recorder's lost first
+    ~2.4 s). Every node of the twin announcing every 0.25 s bounds that wait; loopback traffic
+    stays a few hundred bytes per participant per announcement."""
+    rmw = os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+    if not rmw.startswith("rmw_fastrtps") or any(
+            os.environ.get(v) for v in ("FASTDDS_DEFAULT_PROFILES_FILE",
+                                        "FASTRTPS_DEFAULT_PROFILES_FILE")):
+        return None
+    import stat
+    import tempfile
+
+    digest = hashlib.sha1(FAST_DDS_PROFILE.encode()).hexdigest()[:12]
+    tmpdir = tempfile.gettempdir()
+    path = os.path.join(tmpdir, f"ked_twin_fastdds_{os.getuid()}_{digest}.xml")
+    try:  # ours, a plain file, this text: else written again (never another user's file)
+        st = os.lstat(path)
+        with open(path) as f:
+            ok = (st.st_uid == os.getuid() and stat.S_ISREG(st.st_mode)
+                  and f.read() == FAST_DDS_PROFILE)
+    except OSError:
+        ok = False
+    if not ok:
+        fd, tmp = tempfile.mkstemp(dir=tmpdir, prefix="ked_twin_fastdds_", suffix=".xml")
+        with os.fdopen(fd, "w") as f:
+            f.write(FAST_DDS_PROFILE)
+        try:
+            os.replace(tmp, path)  # whole or not at all, for nodes starting together
+        except OSError:  # the name is taken by someone else's file: use our own
+            path = tmp
+    for v in ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE"):  # 2.x, 3.x
+        os.environ[v] = path
+    return path
+
+
 def run_node(make: Callable[[argparse.Namespace], Node], parser: argparse.ArgumentParser,
              args: list[str] | None = None) -> int:
     """Parse the non-ROS arguments, then spin the node make() returns until SIGINT/SIGTERM.
@@ -96,6 +151,7 @@ def run_node(make: Callable[[argparse.Namespace], Node], parser: argparse.Argume
     except RCLError as e:  # a missing or broken --params-file, a trailing -p: one line
         print(f"{parser.prog}: {ros_args_error(e)}", file=sys.stderr)
         return 2
+    fast_discovery()  # before rclpy.init: Fast DDS reads its profile there
     stop = _Stop()
     stop.install()
     # our handlers, not rclpy's: those re-raise SIGINT as KeyboardInterrupt wherever the main

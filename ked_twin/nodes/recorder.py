@@ -43,6 +43,7 @@ class RecorderNode(Node):
             self.create_subscription(message_class(typ), topic,
                                      lambda raw, c=conn: self._write(c, raw),
                                      sensor_qos(1000), raw=True)
+        self.get_logger().info(f"recording {len(topics)} topics into {path}")
 
     def _write(self, conn, raw: bytes) -> None:
         self.writer.write(conn, self.get_clock().now().nanoseconds, raw)
