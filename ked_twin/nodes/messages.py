@@ -66,6 +66,28 @@ def joint_state(t: float, pos: tuple[float, float], vel: tuple[float, float]) ->
     return m
 
 
+TF_PARENT = "machine"  # the frame the twin's static frames hang from
+
+
+def static_frames(R_a: float, stamp: Time) -> list:
+    """The frames the twin's messages name, for /tf_static: `camshaft` at the machine frame's
+    origin, `rocker_accel` R_a along x (the accelerometer's radius, rocker at gamma5 = 0).
+    MODEL.md gives no layout of the machine, so these place the rocker axis at the origin
+    too: enough for rviz to show the messages, not a drawing of the machine."""
+    from geometry_msgs.msg import TransformStamped
+
+    out = []
+    for child, x in (("camshaft", 0.0), ("rocker_accel", float(R_a))):
+        t = TransformStamped()
+        t.header.stamp = stamp
+        t.header.frame_id = TF_PARENT
+        t.child_frame_id = child
+        t.transform.translation.x = x
+        t.transform.rotation.w = 1.0
+        out.append(t)
+    return out
+
+
 def labelled_array(columns: dict[str, np.ndarray]) -> Float64MultiArray:
     """Columns of equal length as a 2-D Float64MultiArray: dim[0] labels, dim[1] samples."""
     names = list(columns)

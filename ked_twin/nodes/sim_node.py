@@ -25,7 +25,7 @@ from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, Paramete
 from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
-from rclpy.qos import DurabilityPolicy, QoSProfile
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu, JointState, TimeReference
 from std_msgs.msg import Float64MultiArray, String
 
@@ -91,6 +91,8 @@ INTERFACES = (  # (kind, name, type, what) for --help
     ("publishes", "twin/camshaft/tacho", "sensor_msgs/TimeReference", "one a cycle"),
     ("publishes", "twin/cycle", "std_msgs/Float64MultiArray", "the cycle on a cam-angle grid"),
     ("publishes", "/diagnostics", "diagnostic_msgs/DiagnosticArray", "ked_sim once a second"),
+    ("publishes", "/tf_static", "tf2_msgs/TFMessage",
+     "frames rocker_accel and camshaft (in frame machine), latched; only if tf2_msgs is installed"),
     ("subscribes", "comparator/adopted_machine", "std_msgs/String",
      "with follow_adopted_machine: YAML, transient local"),
     ("subscribes", "/parameter_events", "rcl_interfaces/ParameterEvent",
@@ -116,6 +118,23 @@ def to_cycle_boundary(runner: Runner, chunk: float) -> float:
     if steps > 40.0:
         return 0.5 * steps * sim.dt
     return (steps + 4.0) * sim.dt
+
+
+def publish_static_frames(node: Node, R_a: float):
+    """Publish the frames rocker_accel and camshaft on /tf_static (latched, as
+    static_transform_publisher does) when tf2_msgs is installed; it has no PyPI wheel, so
+    without it the twin says so once and publishes none. The publisher, or None."""
+    try:
+        from tf2_msgs.msg import TFMessage
+    except ImportError:
+        node.get_logger().info("tf2_msgs is not installed: no /tf_static (frames rocker_accel, "
+                               "camshaft)")
+        return None
+    qos = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                     reliability=ReliabilityPolicy.RELIABLE)
+    pub = node.create_publisher(TFMessage, "/tf_static", qos)
+    pub.publish(TFMessage(transforms=msgs.static_frames(R_a, node.get_clock().now().to_msg())))
+    return pub
 
 
 def switch_machine(runner: Runner, m: Machine) -> None:
@@ -170,6 +189,7 @@ class SimNode(Node):
         self.pub_tacho = self.create_publisher(TimeReference, "twin/camshaft/tacho", 10)
         self.pub_cycle = self.create_publisher(Float64MultiArray, "twin/cycle", 10)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.pub_tf = publish_static_frames(self, self.R_a)
         self._imu_cdr, self._joints_cdr = msgs.imu_template(), msgs.joint_state_template()
 
         self.t0_clock: float | None = None   # clock time (s) of model time 0
