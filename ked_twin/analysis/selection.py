@@ -200,6 +200,8 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
         if not names:
             break
         fits = _fit_all(exps, names, chosen, say, workers)
+        if not chosen and "tacho_offset" in candidates:
+            fits = _offset_refits(exps, fits, say, workers)
         rounds.append(fits)
         excess = cur**2 - floor2
         best = fits[0]
@@ -207,7 +209,7 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
         if gain >= ADD_SHARE * excess and (not chosen or gain >= LATER_SHARE * cur**2):
             chosen, cur = best.model, best.select_nrmse
             reason = f"{best.name} removes {100 * gain / excess:.0f} % of the error above the floor"
-            if sum(e.name not in fx.NUISANCE for e in chosen) > 1:  # settle them together
+            if len(chosen) > 1:  # settle them together (an offset with its effect too)
                 chosen = joint_refine(exps, chosen)
                 cur = pooled(exps, "select", chosen, weighted=True)[0]
         elif gain >= PAIR_SHARE * excess and not chosen:  # pairs: for the first step only
@@ -243,6 +245,39 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
         sel.ambiguous = tie
     sel.uncertainty = uncertainties(exps, sel.effects)
     return sel
+
+
+OFFSET_TOP = 3          # first-round candidates refitted with the tachometer's offset
+OFFSET_MOVE_DEG = 0.05  # an offset that moves less on top of a candidate leaves it as fitted
+OFFSET_GAIN = 0.2       # ... and one that removes less of its fit error (a compromise) too
+
+
+def _offset_refits(exps, fits: list[Candidate], say, workers) -> list[Candidate]:
+    """The leading candidates refitted with the offset: the offset found before any fit is
+    pulled by what the nominal twin lacks (0.5 deg by a cam profile error), and an effect
+    fitted half a degree off can lose to a wrong one. Where the offset moves on top of a
+    candidate and removes a fifth of what it leaves, the two are backfitted (the offset costs
+    no model run) and kept if better."""
+    def one(c: Candidate) -> Candidate:
+        off = fit_candidate(exps, "tacho_offset", c.model)
+        if (off.error is not None or abs(off.parameters["deg"]) < OFFSET_MOVE_DEG
+                or off.fit_nrmse**2 > (1 - OFFSET_GAIN) * c.fit_nrmse**2):
+            return c
+        t0 = time.perf_counter()
+        model = backfit(exps, (off.effect, c.effect), sweeps=2)
+        err = pooled(exps, "select", model, weighted=True)[0]
+        if err >= c.select_nrmse:
+            return c
+        say(f"  {c.name:20s} with the offset refitted ({_fmt(model[0].parameters)}): select "
+            f"nrmse {err:.4f}  ({time.perf_counter() - t0:.2f} s) {_fmt(model[1].parameters)}")
+        return Candidate(c.name, model[1].parameters, model[:1], select_nrmse=err,
+                         fit_nrmse=pooled(exps, "fit", model, weighted=True)[0],
+                         seconds=c.seconds + time.perf_counter() - t0, evals=c.evals)
+
+    lead = [c for c in fits if c.name not in fx.NUISANCE and c.error is None][:OFFSET_TOP]
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        redone = dict(zip((c.name for c in lead), pool.map(one, lead), strict=True))
+    return sorted((redone.get(c.name, c) for c in fits), key=lambda c: c.select_nrmse)
 
 
 def _best_pair(exps, fits: list[Candidate], say, workers) -> Candidate | None:

@@ -1,6 +1,7 @@
 """close_loop on plant recordings: every effect named and fitted, nominal left alone, bad input."""
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -123,6 +124,30 @@ def test_tachometer_offset_is_estimated_and_blames_nothing(tmp_path, deg):
     r = run(tmp_path, rec)
     assert r["effects"] == [], r["effects"]
     assert abs(r["tacho_offset_deg"]["value"] - deg) < 0.3, r["tacho_offset_deg"]
+
+
+@pytest.mark.slow
+def test_tachometer_offset_moves_no_effect_parameter(tmp_path):
+    """A cam profile error's centre is the parameter an offset could masquerade as: with the
+    tachometer 10 deg off, the same machine gives the same effect, its parameters the same within
+    their uncertainty (plus 0.3 deg, the offset's own tolerance, or 1 % of a size), and the
+    offset found. Before the offset was refitted with the leading candidates, a speed ripple
+    was named here."""
+    bump = {"name": "cam_profile_error",
+            "parameters": {"height": 0.0012, "center_deg": 140.0, "width_deg": 18.0}}
+    r = {deg: run(tmp_path, simulate(PlantConfig(rpm=262.0, cycles=8, seed=41, noise_rel=0.003,
+                                                 tacho_offset_deg=deg), [bump]), f"off{deg}")
+         for deg in (0.0, 10.0)}
+    assert abs(r[10.0]["tacho_offset_deg"]["value"] - 10.0) < 0.3, r[10.0]["tacho_offset_deg"]
+    assert [e["name"] for e in r[0.0]["effects"]] == [e["name"] for e in r[10.0]["effects"]] \
+        == ["cam_profile_error"], (r[0.0]["effects"], r[10.0]["effects"])
+    a, b = r[0.0]["effects"][0], r[10.0]["effects"][0]
+    for k in ("height", "center_deg", "width_deg"):
+        # the reported uncertainty is the noise's; the twin's own mismatch with an
+        # independent plant moves a size by about 1 % (the shared recordings: 0.2-0.9 %)
+        u = 3 * math.hypot(a["uncertainty"][k], b["uncertainty"][k])
+        tol = u + (0.3 if k.endswith("_deg") else 0.01 * abs(a["parameters"][k]))
+        assert abs(a["parameters"][k] - b["parameters"][k]) <= tol, (k, a, b)
 
 
 def test_two_speeds_fit_one_machine(tmp_path):
