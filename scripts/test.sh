@@ -6,4 +6,4 @@ source scripts/env.sh
 scripts/setup.sh
 .venv/bin/ruff check ked_twin test bench scripts launch bags
 .venv/bin/mypy ked_twin/model ked_twin/analysis   # mypy.ini: every body checked
-.venv/bin/python -m pytest -q "$@"
+.venv/bin/python -m pytest -q --durations=15 "$@"   # the slowest, to keep CI under 20 min

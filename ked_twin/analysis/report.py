@@ -78,10 +78,10 @@ def report_dict(sources: list[str], a: Analysis) -> dict:
 
 
 def analyse_recordings(recordings: list[tuple[Recording, str]], m: Machine,
-                       progress=None) -> tuple[Analysis, dict, str]:
+                       progress=None, workers: int = 2) -> tuple[Analysis, dict, str]:
     """(analysis, report dict, residual summary line) of recordings of machine m: what
     close_loop and the comparator's ~/close_loop service both run."""
-    a = analyse(recordings, m, progress)
+    a = analyse(recordings, m, progress, workers=workers)
     report = report_dict([s for _, s in recordings], a)
     return a, report, describe(report["residual"])
 
