@@ -11,7 +11,8 @@ interface in every case. Accelerations in rad/s^2 (a_t / R_a).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import Protocol
 
 import numpy as np
 
@@ -173,6 +174,22 @@ def _key(effects: Sequence[Effect]) -> tuple:
     return tuple((e.name, *sorted(e.parameters.items())) for e in effects)
 
 
+class FitView(Protocol):
+    """What a fitter sees (View or Stack): the model so far and the model with an effect."""
+
+    m: Machine
+    nominal: np.ndarray
+    gamma5: np.ndarray
+    alpha2: np.ndarray
+
+    @property
+    def evals(self) -> int: ...
+
+    def predict(self, effect: Effect | Effects | None) -> np.ndarray: ...
+
+    def features(self, fn: Callable[[View], np.ndarray]) -> np.ndarray: ...
+
+
 class View:
     """An evaluator with effects already underneath: predict(e) is the model with base + e."""
 
@@ -185,7 +202,7 @@ class View:
     def evals(self) -> int:
         return self.ev.evals
 
-    def features(self, fn) -> np.ndarray:
+    def features(self, fn: Callable[[View], np.ndarray]) -> np.ndarray:
         """fn(view) -> regressor on this grid (the fitters' cheap screens)."""
         return fn(self)
 
@@ -217,5 +234,5 @@ class Stack:
     def predict(self, effect: Effect | Effects | None) -> np.ndarray:
         return self._cat([v.predict(effect) for v in self.views])
 
-    def features(self, fn) -> np.ndarray:
+    def features(self, fn: Callable[[View], np.ndarray]) -> np.ndarray:
         return self._cat([fn(v) for v in self.views])

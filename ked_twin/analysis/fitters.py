@@ -12,17 +12,19 @@ the effect's own (effects.SPECS).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from functools import partial
 
 import numpy as np
 from scipy.optimize import least_squares, minimize, minimize_scalar
 
 from ..model.effects import Effect, bounds
+from .evaluation import FitView, View
 
 TWO_PI = 2.0 * math.pi
 
 
-def sse(ev, target: np.ndarray, name: str, params: dict[str, float]) -> float:
+def sse(ev: FitView, target: np.ndarray, name: str, params: dict[str, float]) -> float:
     """Sum of squared errors of the model with the effect against the target."""
     return float(np.sum((ev.predict(Effect(name, params)) - target) ** 2))
 
@@ -33,12 +35,14 @@ def _lsq(cols: list[np.ndarray], r: np.ndarray) -> tuple[np.ndarray, float]:
     return coef, float(np.sum((r - A @ coef) ** 2))
 
 
-def _linear(ev, make: Callable[[float], Effect], probe: float) -> np.ndarray:
+def _linear(ev: FitView, make: Callable[[float], Effect], probe: float) -> np.ndarray:
     """Response of the model to an effect of size `probe`, per unit size."""
     return (ev.predict(make(probe)) - ev.nominal) / probe
 
 
-def normalized_lsq(resid, x0, lo, hi, max_nfev: int, step: float = 0.01) -> np.ndarray:
+def normalized_lsq(resid: Callable[[np.ndarray], np.ndarray], x0: Sequence[float] | np.ndarray,
+                   lo: Sequence[float] | np.ndarray, hi: Sequence[float] | np.ndarray,
+                   max_nfev: int, step: float = 0.01) -> np.ndarray:
     """least_squares over x in [lo, hi], in coordinates scaled to [0, 1]: finite-difference
     steps are a share of each range, whatever its units (an angle near 120 deg, a height of
     1e-3 rad). The model's steady cycle carries the shooting's ~0.1 % noise: steps stay coarse."""
@@ -54,7 +58,9 @@ def normalized_lsq(resid, x0, lo, hi, max_nfev: int, step: float = 0.01) -> np.n
     return lo + (r if float(np.sum(f(r) ** 2)) <= float(np.sum(r0**2)) else u0) * span
 
 
-def polish(resid, x0, lo, hi, max_nfev: int) -> np.ndarray:
+def polish(resid: Callable[[np.ndarray], np.ndarray], x0: Sequence[float] | np.ndarray,
+           lo: Sequence[float] | np.ndarray, hi: Sequence[float] | np.ndarray,
+           max_nfev: int) -> np.ndarray:
     """Nelder-Mead from x0 on a simplex of 3 % of each value (at least 0.5 % of its range),
     within bounds: where impacts make the cost rough on the scale of a finite-difference step,
     least squares stalls short of the optimum and a simplex does not."""
@@ -88,8 +94,9 @@ def _lsq_abs(f, u0, step, max_nfev):
                          xtol=1e-5, ftol=1e-7).x
 
 
-def refine(ev, target, name: str, names: list[str], x0: list[float], lo: list[float],
-           hi: list[float], fixed: dict[str, float], max_nfev: int = 30) -> dict[str, float]:
+def refine(ev: FitView, target: np.ndarray, name: str, names: list[str], x0: list[float],
+           lo: list[float], hi: list[float], fixed: dict[str, float],
+           max_nfev: int = 30) -> dict[str, float]:
     """Least squares on the full model from x0, within bounds; fixed parameters stay."""
     def params(x):
         return {**fixed, **dict(zip(names, (float(v) for v in x), strict=True))}
@@ -100,7 +107,7 @@ def refine(ev, target, name: str, names: list[str], x0: list[float], lo: list[fl
     return params(normalized_lsq(resid, x0, lo, hi, max_nfev))
 
 
-def coordinate(ev, target, name: str, params: dict[str, float],
+def coordinate(ev: FitView, target: np.ndarray, name: str, params: dict[str, float],
                box: dict[str, tuple[float, float]], sweeps: int = 2) -> dict[str, float]:
     """Bounded 1-D searches over one parameter at a time: robust where the cost is rough
     (window edges that move by whole integration steps), where gradients mislead."""
@@ -117,7 +124,8 @@ def coordinate(ev, target, name: str, params: dict[str, float],
     return p
 
 
-def fit_scalar(ev, target, name: str, log: bool = True, n_grid: int = 8) -> dict[str, float]:
+def fit_scalar(ev: FitView, target: np.ndarray, name: str, log: bool = True,
+               n_grid: int = 8) -> dict[str, float]:
     """A drifted parameter of the machine: a grid over its range, then a bounded search."""
     (pname, (lo, hi)), = bounds(name).items()
     lo_g = max(lo, 1e-5) if log else lo
@@ -149,7 +157,7 @@ def _phase_pair(ev, target, make, probe: float, size_hi: float) -> tuple[float, 
     return float(min(math.hypot(u, w), size_hi)), float(math.atan2(w, u) % TWO_PI), err
 
 
-def fit_ripple(ev, target):
+def fit_ripple(ev: FitView, target: np.ndarray) -> dict[str, float]:
     amp_hi = bounds("input_speed_ripple")["amplitude"][1]
     o_lo, o_hi = (round(v) for v in bounds("input_speed_ripple")["order"])
     found = []
@@ -169,7 +177,7 @@ def fit_ripple(ev, target):
     return min(out, key=lambda q: sse(ev, target, "input_speed_ripple", q))
 
 
-def fit_unbalance(ev, target):
+def fit_unbalance(ev: FitView, target: np.ndarray) -> dict[str, float]:
     t_hi = bounds("rocker_unbalance")["torque"][1]
 
     def make(t, ph):
@@ -181,7 +189,7 @@ def fit_unbalance(ev, target):
     return q
 
 
-def screen_unbalance(ev, target):
+def screen_unbalance(ev: FitView, target: np.ndarray) -> dict[str, float]:
     """The unbalance's linear fit alone (two model runs): for scans that refit it often."""
     def make(t, ph):
         return Effect("rocker_unbalance", {"torque": t, "phase": ph})
@@ -189,13 +197,13 @@ def screen_unbalance(ev, target):
     return {"torque": t, "phase": ph}
 
 
-def fit_gravity(ev, target):
+def fit_gravity(ev: FitView, target: np.ndarray) -> dict[str, float]:
     r = target - ev.nominal
     (u, w), _ = _lsq([np.cos(ev.gamma5), np.sin(ev.gamma5)], r)
     return {"phase": float(math.atan2(-w, u) % TWO_PI)}
 
 
-def _ddt2(x: np.ndarray, view) -> np.ndarray:
+def _ddt2(x: np.ndarray, view: View) -> np.ndarray:
     """Second time derivative of a periodic signal on a view's grid (1/s^2)."""
     dt = 60.0 / view.ev.rpm / x.size
     return (np.roll(x, -1) - 2 * x + np.roll(x, 1)) / dt**2
@@ -218,7 +226,7 @@ def _best_of(ev, target, name, cands: list[dict[str, float]], size: str, probe: 
     return sorted(top, key=lambda p: sse(ev, target, name, p))
 
 
-def fit_profile(ev, target):
+def fit_profile(ev: FitView, target: np.ndarray) -> dict[str, float]:
     """A bump or dent on the cam: every centre on the model at one width, sized on the
     linear response; the best centres then over widths; then refined."""
     h_lo, h_hi = bounds("cam_profile_error")["height"]
@@ -254,7 +262,7 @@ def _dedupe(cands: list[dict], keys: tuple[str, ...], min_sep: float, k: int) ->
     return out
 
 
-def fit_meshing(ev, target):
+def fit_meshing(ev: FitView, target: np.ndarray) -> dict[str, float]:
     """A tooth-meshing error: on belts 1 and 2 screened by the rocker's quasi-static response to
     amplitude*sin(teeth * pulley angle), on belt 4 every tooth count on the model; sized on
     the linear response, refined on the model."""
@@ -265,11 +273,12 @@ def fit_meshing(ev, target):
     cands = []
     for el, col in pulley.items():
         for teeth in range(t_lo, t_hi + 1):
-            def feats(view, col=col, teeth=teeth, f=np.sin):
+            def feats(view: View, col: str | None = col, teeth: int = teeth,
+                      f: Callable[[np.ndarray], np.ndarray] = np.sin) -> np.ndarray:
                 ang = (view.ev.column(view.base, "alpha2") if col is None
                        else view.ev.column(view.base, col))
                 return _ddt2(f(teeth * ang), view)
-            fs = [ev.features(lambda v, g=g: feats(v, f=g)) for g in (np.sin, np.cos)]
+            fs = [ev.features(partial(feats, f=g)) for g in (np.sin, np.cos)]
             _, err = _lsq(fs, r)
             cands.append((err, {"element": float(el), "teeth": float(teeth)}))
     cands.sort(key=lambda x: x[0])
@@ -282,7 +291,7 @@ def fit_meshing(ev, target):
                   {"teeth": best["teeth"], "element": best["element"]}, max_nfev=12)
 
 
-def fit_process_load(ev, target):
+def fit_process_load(ev: FitView, target: np.ndarray) -> dict[str, float]:
     """A Coulomb load on the rocker inside a window: the responses of 5-degree sectors,
     superposed, rank every window; the best few run on the full model and are refined."""
     t_hi = bounds("process_load")["torque"][1]
@@ -342,7 +351,7 @@ def _jumps(r: np.ndarray, alpha2: np.ndarray, k: int = 8) -> list[float]:
     return out
 
 
-def fit_offset(ev, target):
+def fit_offset(ev: FitView, target: np.ndarray) -> dict[str, float]:
     """The tachometer's correction (deg): every quarter degree, then a bounded search."""
     lo, hi = bounds("tacho_offset")["deg"]
 

@@ -9,6 +9,7 @@ at every whole degree, then refined, with its standard uncertainty. Angles in ra
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 from scipy.optimize import minimize_scalar
@@ -16,8 +17,8 @@ from scipy.optimize import minimize_scalar
 TWO_PI = 2.0 * math.pi
 
 
-def estimate(model_at, target: np.ndarray, around: float | None = None,
-             width: float = math.pi) -> tuple[float, float, float]:
+def estimate(model_at: Callable[[float], np.ndarray], target: np.ndarray,
+             around: float | None = None, width: float = math.pi) -> tuple[float, float, float]:
     """(offset rad in (-pi, pi], standard uncertainty rad, sse at the optimum).
 
     model_at(offset) -> the model's cycle on the target's grid seen from a pulse at offset."""

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -78,7 +79,8 @@ def report_dict(sources: list[str], a: Analysis) -> dict:
 
 
 def analyse_recordings(recordings: list[tuple[Recording, str]], m: Machine,
-                       progress=None, workers: int = 2) -> tuple[Analysis, dict, str]:
+                       progress: Callable[[str], None] | None = None,
+                       workers: int = 2) -> tuple[Analysis, dict, str]:
     """(analysis, report dict, residual summary line) of recordings of machine m: what
     close_loop and the comparator's ~/close_loop service both run."""
     a = analyse(recordings, m, progress, workers=workers)

@@ -55,7 +55,7 @@ class SinePiecesLaw(NormalizedLaw):
         ds = v0 * tau + math.cos(ph) * tau / om - (np.sin(om * tau + ph) - math.sin(ph)) / om**2
         return dv, ds
 
-    def eval(self, u):
+    def eval(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         u = np.asarray(u, dtype=float)
         s = np.zeros_like(u)
         v = np.zeros_like(u)
@@ -87,7 +87,7 @@ class PolynomialLaw(NormalizedLaw):
         self.name = name
         self.p = np.polynomial.Polynomial([coeffs.get(n, 0.0) for n in range(max(coeffs) + 1)])
 
-    def eval(self, u):
+    def eval(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         u = np.asarray(u, dtype=float)
         d1, d2 = self.p.deriv(1), self.p.deriv(2)
         return self.p(u), d1(u), d2(u), self.p.deriv(3)(u)
