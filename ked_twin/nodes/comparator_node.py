@@ -30,10 +30,14 @@ the log. It never flaps: after an analysis the count starts again on cycles comp
 twin then in use, and two analyses are at least `auto_min_interval_s` apart; so a machine that
 drifts is re-fitted when its error creeps above warn again for a window.
 
-The twin follows `machine_config` on ked_params (`params_node`) as the sim does: learnt from
-/parameter_events naming it, run as ked_params answers (GetParameters). A set there, even to
-the value it already holds (`ros2 param set /ked_params machine_config ''`: back to nominal),
-replaces an adopted twin, so comparator and sim go back together.
+The twin follows `machine_config` and `flywheel_inertia` on ked_params (`params_node`) as the
+sim does: learnt from /parameter_events naming them, run as ked_params answers (GetParameters).
+A machine_config set there, even to the value it already holds (`ros2 param set /ked_params
+machine_config ''`: back to nominal), replaces an adopted twin, so comparator and sim go back
+together; a flywheel_inertia set gives the twin in use (an adopted one with its effects) that J2,
+as the sim's J2 changes. The twin's J2 is shown read-only as this node's `flywheel_inertia`.
+camshaft_speed_rpm is not followed: each cycle is compared at the speed its tachometer pulses
+measure. A twin changes between two cycles, never within one.
 """
 
 from __future__ import annotations
@@ -68,11 +72,13 @@ from ..analysis import health, screen
 from ..analysis.compare import TwinCache, compare_cycle
 from ..analysis.recording import ABSURD_ACCEL, RecordingError, make_recording
 from ..analysis.stream import EXPECTED, CycleStream
+from ..model import effects
 from ..model.machine import ConfigError, Machine, machine_from_dict
 from . import messages as msgs
 from ._cli import (
     MACHINE_CONFIG,
     Decl,
+    declare_one,
     declare_table,
     integers_as_doubles,
     machine_parameter,
@@ -82,7 +88,7 @@ from ._cli import (
     startup,
     why_not_in,
 )
-from .param_node import load_config
+from .param_node import RUNTIME, check_runtime, load_config
 
 DRAIN_MAX = 2000  # messages taken per wake-up at most, so timers still get their turn
 THRESHOLDS = ("warn_nrmse", "error_nrmse")  # runtime doubles, in [0, 100]
@@ -101,6 +107,7 @@ BAD_MESSAGES = "malformed messages"
 TWO_SOURCES = "sources on one topic"
 JUMPS_BACK_MAX = 50  # time jumps back in the health's recent_s: more is two interleaved feeds
 LOG_EVERY_S = 10.0  # an input problem that lasts is logged again this often
+OWNED = ("machine_config", "flywheel_inertia")  # followed on params_node, asked in this order
 
 
 
@@ -130,15 +137,20 @@ PARAMETERS = (  # what the node declares, in this order, and what --help lists
                                               floating_point_range=_range(lo, hi)))
       for name, (default, lo, hi, what) in AUTO_DOUBLES.items()),
     Decl("params_node", "ked_params", ParameterDescriptor(
-        description="owner of machine_config, followed as the sim follows it (relative: in "
-                    "this node's namespace)", read_only=True)),
+        description="owner of machine_config and flywheel_inertia, followed as the sim follows "
+                    "them (relative: in this node's namespace)", read_only=True)),
     MACHINE_CONFIG,
+    Decl("flywheel_inertia", RUNTIME["flywheel_inertia"][0], ParameterDescriptor(
+        description="kg m^2, the J2 of the twin in use: follows params_node's flywheel_inertia "
+                    "(a start-up value is the twin's until params_node answers)",
+        read_only=True, floating_point_range=_range(0.0, 10.0)), check_runtime,
+        "the machine's J2 (0.0922 nominal)"),
 )
 INTERFACES = (  # (kind, name, type, what) for --help
     ("subscribes", "rocker/accel", "sensor_msgs/Imu", "the machine's accelerometer, SENSOR_DATA"),
     ("subscribes", "camshaft/tacho", "sensor_msgs/TimeReference", "its tachometer, SENSOR_DATA"),
     ("subscribes", "/parameter_events", "rcl_interfaces/ParameterEvent",
-     "params_node's machine_config, as a hint"),
+     "params_node's machine_config and flywheel_inertia, as hints"),
     ("publishes", "comparator/cycle_error", "std_msgs/Float64MultiArray",
      "t_start, rpm, nrmse, rms_error, peak_error per cycle"),
     ("publishes", "comparator/residual", "std_msgs/Float64MultiArray",
@@ -151,8 +163,26 @@ INTERFACES = (  # (kind, name, type, what) for --help
     ("publishes", "/diagnostics", "diagnostic_msgs/DiagnosticArray",
      "ked_comparator, /input, /close_loop, /auto_close_loop"),
     ("serves", "~/close_loop", "std_srvs/Trigger", "close_loop's analysis of window_cycles"),
-    ("calls", "<params_node>/get_parameters", "rcl_interfaces/GetParameters", "machine_config"),
+    ("calls", "<params_node>/get_parameters", "rcl_interfaces/GetParameters",
+     "machine_config, flywheel_inertia"),
 )
+
+
+def twin_J2(m: Machine) -> float:
+    """The J2 machine m's twin runs: a flywheel_change it carries, else its own."""
+    return next((float(e.parameters["J2"]) for e in effects.from_machine(m)
+                 if e.name == "flywheel_change"), float(m.J2))
+
+
+def with_J2(m: Machine, J2: float) -> Machine:
+    """Machine m with flywheel inertia J2 and its effects kept (a flywheel_change it carries
+    says J2 too): what the sim runs after a flywheel_inertia set, whatever machine it runs."""
+    effs = [effects.Effect(e.name, {**e.parameters, "J2": J2}) if e.name == "flywheel_change"
+            else e for e in effects.from_machine(m)]
+    extra = {k: v for k, v in m.extra.items() if k not in ("effect", "effects")}
+    if effs:
+        extra["effects"] = [e.to_dict() for e in effs]
+    return m.with_(J2=float(J2), extra=extra)
 
 
 class ComparatorNode(Node):
@@ -161,9 +191,12 @@ class ComparatorNode(Node):
         self.add_pre_set_parameters_callback(integers_as_doubles((*THRESHOLDS, *AUTO_DOUBLES)))
         self.add_on_set_parameters_callback(self._check_params)
         # integers taken for doubles, ranges checked
-        declare_table(self, PARAMETERS, skip=("machine_config",))
+        declare_table(self, PARAMETERS, skip=("machine_config", "flywheel_inertia"))
         g = self.get_parameter
         self.machine = machine_parameter(self)
+        declare_one(self, PARAMETERS, "flywheel_inertia", twin_J2(self.machine))
+        if g("flywheel_inertia").value != twin_J2(self.machine):  # a start-up value
+            self.machine = with_J2(self.machine, float(g("flywheel_inertia").value))
         self.n = int(g("points_per_cycle").value)
         self.twins = TwinCache(self.machine)
         self.stream = CycleStream(absurd=ABSURD_ACCEL / self.machine.R_a)
@@ -209,12 +242,15 @@ class ComparatorNode(Node):
         self.requests = 0  # close_loop analyses asked for: each report's request_id
         self._ids = threading.Lock()
         self.create_service(Trigger, "~/close_loop", self._on_close_loop)
-        # machine_config on params_node, as the sim takes it: an event is a hint, the value is
-        # what params_node answers; _config_in_use is None while an adopted twin runs
+        # machine_config and flywheel_inertia on params_node, as the sim takes them: an event
+        # is a hint, the value is what params_node answers; _config_in_use is None while an
+        # adopted twin runs
         self.setting_own = False
         self.params_node = self.resolve_service_name(str(g("params_node").value))
         self._config_in_use: str | None = str(g("machine_config").value)
         self._owner_config: str | None = None  # what params_node held when last asked
+        self._owner_J2: float | None = None    # its flywheel_inertia then
+        self.twin_J2 = twin_J2(self.machine)   # the J2 of the twin in use (self.twins)
         self._get_client = self.create_client(GetParameters, f"{self.params_node}/get_parameters")
         self.create_subscription(ParameterEvent, "/parameter_events", self._on_param_event, 50)
         self._config_fetched = False
@@ -288,6 +324,7 @@ class ComparatorNode(Node):
         self.stream.add_pulse(t)
 
     def _cut(self) -> None:
+        self._show_J2()
         cycles = self.stream.ready()
         if self.stream.resyncs != self._resyncs_seen:  # started over: the last speed is no guide
             self._resyncs_seen = self.stream.resyncs
@@ -552,9 +589,11 @@ class ComparatorNode(Node):
             self._analysing.release()
 
     def _use_twin(self, m: Machine, twins: TwinCache | None = None) -> None:
-        """Compare with machine m from now on; the automatic count starts again on cycles
-        compared with it (older comparisons are not counted)."""
+        """Compare with machine m from now on (from the next cycle: a cycle takes its twin
+        once); the automatic count starts again on cycles compared with it (older comparisons
+        are not counted)."""
         self.machine, self.twins = m, twins if twins is not None else TwinCache(m)
+        self.twin_J2 = twin_J2(m)
         self._twin_gen += 1
         self._recent.clear()
         self._streak, self._streak_t0 = 0, None
@@ -566,57 +605,95 @@ class ComparatorNode(Node):
         self._config_in_use = None
         self.pub_adopted.publish(String(data=text))
 
-    # --- machine_config on params_node, followed as the sim follows it ---------------------
+    # --- machine_config and flywheel_inertia on params_node, followed as the sim does -----
     def _fetch_config(self) -> None:
         if self._config_fetched or not self._get_client.service_is_ready():
             return
         self._config_fetched = True
         self._fetch_timer.cancel()
-        self._ask_config(None)
+        self._ask_config({})
 
     def _on_param_event(self, ev: ParameterEvent) -> None:
-        """An event naming params_node's machine_config is a hint (anyone can publish one):
-        the machine taken is the one params_node answers."""
+        """An event naming params_node's machine_config or flywheel_inertia is a hint (anyone
+        can publish one): the machine taken is the one params_node answers."""
         if ev.node != self.params_node:
             return
-        claims = [parameter_value_to_python(p.value)
-                  for p in (*ev.new_parameters, *ev.changed_parameters)
-                  if p.name == "machine_config"]
+        claims = {p.name: parameter_value_to_python(p.value)
+                  for p in (*ev.new_parameters, *ev.changed_parameters) if p.name in OWNED}
         if claims and self._get_client.service_is_ready():
-            self._ask_config(claims[-1])
+            self._ask_config(claims)
 
-    def _ask_config(self, claim: object) -> None:
-        fut = self._get_client.call_async(GetParameters.Request(names=["machine_config"]))
-        fut.add_done_callback(lambda f: self._config_answered(claim, f.result()))
+    def _ask_config(self, claims: dict[str, object]) -> None:
+        fut = self._get_client.call_async(GetParameters.Request(names=list(OWNED)))
+        fut.add_done_callback(lambda f: self._config_answered(claims, f.result()))
 
-    def _config_answered(self, claim: object, res) -> None:
-        """Follow what params_node holds: a new value; the value an event said was set, also
-        when unchanged, if the twin in use is not that machine (an adopted one). The first
-        answer only when it names a machine other than the start-up one (as the sim)."""
-        if res is None or len(res.values) != 1:
+    def _config_answered(self, claims: dict[str, object], res) -> None:
+        """Follow what params_node holds, each of machine_config and flywheel_inertia when it
+        is new there, or an event said it was set to it (also unchanged) and the twin in use
+        differs (an adopted machine, its J2). The first answer: a machine_config only when it
+        names a machine other than the start-up one (as the sim), a J2 when it differs. A J2
+        keeps the twin's effects; one that came with a machine_config taken (ked_params sets
+        the machine's own) leaves that machine as it is."""
+        if res is None or len(res.values) != len(OWNED):
             return
-        held = parameter_value_to_python(res.values[0])
+        held, inertia = (parameter_value_to_python(v) for v in res.values)
         before, self._owner_config = self._owner_config, held
         if before is None:
             take = bool(held) and held != self.get_parameter("machine_config").value
         else:
-            take = held != self._config_in_use and (claim == held or held != before)
-            if claim is not None and claim != held and held == before:
+            take = held != self._config_in_use and (claims.get("machine_config") == held
+                                                    or held != before)
+        self._ignored_claims(claims, held, inertia, before, self._owner_J2)
+        m = self.machine
+        if take:
+            m, why = load_config(held)
+            if m is None:  # ked_params refuses these; keep the twin in use
+                self.get_logger().warning(f"ignored machine_config={held!r}: {why}")
+                m, take = self.machine, False
+        inertia_before, self._owner_J2 = self._owner_J2, inertia
+        why = check_runtime("flywheel_inertia", inertia)
+        if why:  # ked_params refuses these; a stray value must not reach the twin
+            self.get_logger().warning(f"ignored flywheel_inertia={inertia!r}: {why}")
+            take_J2 = False
+        else:
+            take_J2 = (inertia != twin_J2(m) and not (take and inertia == m.J2)
+                       and (inertia_before is None or inertia != inertia_before
+                            or claims.get("flywheel_inertia") == inertia))
+        if not (take or take_J2):
+            return
+        self._use_twin(with_J2(m, float(inertia)) if take_J2 else m)
+        if take:
+            self._config_in_use = str(held)
+            if held != self.get_parameter("machine_config").value:
+                set_own(self, "machine_config", str(held))  # shows the file the twin is
+            self.get_logger().info(f"twin: machine_config {held or '(nominal)'} of "
+                                   f"{self.params_node}")
+        if take_J2:
+            kept = "" if take or self._config_in_use is not None else (
+                " (the adopted machine's effects kept)")
+            self.get_logger().info(f"twin: flywheel_inertia {float(inertia):g} of "
+                                   f"{self.params_node}{kept}")
+        self._show_J2()
+
+    def _ignored_claims(self, claims: dict[str, object], held: object, J2: object,
+                        before: object, J2_before: object) -> None:
+        """Say (throttled) when an event claimed a value params_node does not hold."""
+        for name, now, was in (("machine_config", held, before), ("flywheel_inertia", J2,
+                                                                    J2_before)):
+            claim = claims.get(name)
+            if claim is not None and claim != now and now == was:
                 self.get_logger().warning(
-                    f"ignored /parameter_events saying {self.params_node} set machine_config="
-                    f"{claim!r}: it holds {held!r}", throttle_duration_sec=10.0)
-        if not take:
-            return
-        m, why = load_config(held)
-        if m is None:  # ked_params refuses these; keep the twin in use
-            self.get_logger().warning(f"ignored machine_config={held!r}: {why}")
-            return
-        self._use_twin(m)
-        self._config_in_use = str(held)
-        if held != self.get_parameter("machine_config").value:
-            set_own(self, "machine_config", str(held))  # shows the file the twin is
-        self.get_logger().info(f"twin: machine_config {held or '(nominal)'} of "
-                               f"{self.params_node}")
+                    f"ignored /parameter_events saying {self.params_node} set {name}="
+                    f"{claim!r}: it holds {now!r}", throttle_duration_sec=10.0)
+
+    def _show_J2(self) -> None:
+        """This node's flywheel_inertia shows the twin's J2 (set on the executor's thread: an
+        adoption happens in a worker)."""
+        if self.get_parameter("flywheel_inertia").value != self.twin_J2:
+            try:
+                set_own(self, "flywheel_inertia", self.twin_J2)
+            except RuntimeError as e:  # a machine file's J2 beyond (0, 10]: shown no further
+                self.get_logger().warning(f"twin J2 not shown: {e}", throttle_duration_sec=60.0)
 
     def _diagnose_auto(self) -> None:
         """ked_comparator/auto_close_loop: the state and the last adoption, when it is on or
@@ -661,7 +738,8 @@ class ComparatorNode(Node):
     def _compare(self, cycle) -> None:
         t0, t1, t, a = cycle
         gen = self._twin_gen
-        twin = self.twins(60.0 / (t1 - t0))
+        twins = self.twins  # the whole cycle against one twin: a switch waits for the next
+        twin = twins(60.0 / (t1 - t0))
         c = compare_cycle(t, a, t0, t1, twin, self.n)
         self.results.append(c)
         self.cycles_compared += 1
@@ -671,7 +749,7 @@ class ComparatorNode(Node):
         self.pub_res.publish(msgs.labelled_array({
             "phase": np.arange(self.n) / self.n, "measured": c.measured, "twin": c.twin,
             "residual": c.residual}))
-        no_motion = self._diagnose(c)
+        no_motion = self._diagnose(c, twin_J2(twins.m))
         self._watch(cycle, c, gen, counts=not no_motion)
         self.get_logger().info(f"cycle {self.cycles_compared}: {c.rpm:.1f} rpm, nrmse "
                                f"{c.nrmse:.3f}, rms error {c.rms_error:.0f}, peak error "
@@ -682,7 +760,9 @@ class ComparatorNode(Node):
         self._worker.join(timeout=2.0)
         super().destroy_node()
 
-    def _diagnose(self, c) -> str | None:
+    def _diagnose(self, c, J2: float) -> str | None:
+        """The cycle's ked_comparator status (J2: the twin's it was compared with); why it is
+        no cam motion, or None."""
         warn, err = self.get_parameter("warn_nrmse").value, self.get_parameter("error_nrmse").value
         no_motion = screen.not_cam_motion(c.measured, c.twin, c.rpm)
         if no_motion:
@@ -695,7 +775,8 @@ class ComparatorNode(Node):
             level, text = DiagnosticStatus.OK, "twin follows the machine"
         self.pub_diag.publish(msgs.diagnostic(msgs.status_name(self), level, text, {
             "nrmse": c.nrmse, "rms_error_rad_s2": c.rms_error, "peak_error_rad_s2": c.peak_error,
-            "camshaft_speed_rpm": c.rpm, "cycles_compared": self.cycles_compared,
+            "camshaft_speed_rpm": c.rpm, "flywheel_inertia": J2,
+            "cycles_compared": self.cycles_compared,
             "accel_received": self.received_accel, "tacho_received": self.received_tacho,
             "bad_messages": self.bad_messages, "rejected_samples": self.stream.rejected},
             self.get_clock().now().to_msg()))
