@@ -274,7 +274,10 @@ def _offset_refits(exps, fits: list[Candidate], say, workers) -> list[Candidate]
                          fit_nrmse=pooled(exps, "fit", model, weighted=True)[0],
                          seconds=c.seconds + time.perf_counter() - t0, evals=c.evals)
 
-    lead = [c for c in fits if c.name not in fx.NUISANCE and c.error is None][:OFFSET_TOP]
+    alone = next((c.select_nrmse for c in fits if c.name == "tacho_offset"), math.inf)
+    # a candidate that explains less than the offset alone leaves the offset's work to it
+    lead = [c for c in fits if c.name not in fx.NUISANCE and c.error is None
+            and c.select_nrmse < alone][:OFFSET_TOP]
     with ThreadPoolExecutor(max_workers=workers) as pool:
         redone = dict(zip((c.name for c in lead), pool.map(one, lead), strict=True))
     return sorted((redone.get(c.name, c) for c in fits), key=lambda c: c.select_nrmse)

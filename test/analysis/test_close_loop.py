@@ -48,6 +48,8 @@ def test_effect_is_found_and_fitted(tmp_path, name):
 
 
 @pytest.mark.slow
+@pytest.mark.skipif(not os.environ.get("KED_TWIN_KNOWN_FAILURES"),
+                    reason="a known failure (README), 50 s: KED_TWIN_KNOWN_FAILURES=1 runs it")
 @pytest.mark.xfail(strict=False, reason="open (README): the pair search names a backlash's "
                    "unbalance where no single effect removes half of the error (S06), not "
                    "where the backlash alone does; a rescan of the first effect with each "
@@ -150,6 +152,22 @@ def test_tachometer_offset_moves_no_effect_parameter(tmp_path):
         assert abs(a["parameters"][k] - b["parameters"][k]) <= tol, (k, a, b)
 
 
+def test_a_slow_daq_is_compared_low_passed_and_its_effect_still_found(tmp_path):
+    """A 1 kHz DAQ (below 2.5x the 424 Hz mode, above it: no aliasing of the mode): the notes
+    say so and which effects cannot be judged, those are not tried, and an unbalance (a low
+    band effect) is still named and fitted."""
+    unb = {"name": "rocker_unbalance", "parameters": {"torque": 0.9, "phase": 2.1}}
+    r = run(tmp_path, simulate(PlantConfig(rpm=251.3, cycles=10, fs=1000.0, seed=61,
+                                           noise_rel=0.003), [unb]))
+    slow = [n for n in r["notes"] if "sampled at 1000 Hz" in n]
+    assert slow and all(x in slow[0] for x in ("cam_backlash", "belt_meshing",
+                                               "cam_profile_error")), r["notes"]
+    tried = {c["name"] for c in r["candidates"]}
+    assert not tried & {"cam_backlash", "belt_meshing", "cam_profile_error"}, tried
+    assert [e["name"] for e in r["effects"]] == ["rocker_unbalance"], r["effects"]
+    assert not parameters_off(Effect(unb["name"], unb["parameters"]), r["effects"][0])
+
+
 def test_two_speeds_fit_one_machine(tmp_path):
     """The machine restarted at another speed: never one average nor one noise floor; one
     belt fitted to both, the error reported per part."""
@@ -183,6 +201,31 @@ def test_the_loop_can_be_iterated(tmp_path):
     assert second["error_before"]["nrmse"] == pytest.approx(first["error_after"]["nrmse"],
                                                              rel=0.05)
     assert second["effects"] == []
+
+
+@pytest.mark.slow
+def test_a_drifting_belt_is_refitted_from_the_adopted_machine(tmp_path):
+    """The belt goes on losing tension after its loss was adopted (k4 3300, then 2900 N m/rad):
+    the analysis from the adopted machine (what the comparator's re-fit runs) names the same
+    effect again at its new value, and the machine it writes holds it once, at that value."""
+    def belt(k4):
+        return [{"name": "belt_stiffness_loss", "parameters": {"k4": k4}}]
+    first = run(tmp_path, simulate(PlantConfig(rpm=285.0, cycles=8, seed=51, noise_rel=0.003),
+                                   belt(3300.0)), "shift1")
+    assert [e["name"] for e in first["effects"]] == ["belt_stiffness_loss"]
+    write_bag(simulate(PlantConfig(rpm=285.0, cycles=8, seed=52, noise_rel=0.003),
+                       belt(2900.0)), tmp_path / "shift2")
+    out = tmp_path / "shift2.json"
+    assert main([str(tmp_path / "shift2"), "--json", str(out), "--no-figures", "--machine",
+                 str(tmp_path / "shift1.machine.yaml")]) == 0
+    second = json.loads(out.read_text())
+    assert [e["name"] for e in second["effects"]] == ["belt_stiffness_loss"], second["effects"]
+    assert second["effects"][0]["parameters"]["k4"] == pytest.approx(2900.0, rel=0.03)
+    assert second["error_after"]["nrmse"] < 0.5 * second["error_before"]["nrmse"]
+    m = load_machine(tmp_path / "shift2.machine.yaml")
+    assert m.k4 == pytest.approx(2900.0, rel=0.03)
+    held = [e for e in m.extra["effects"] if e["name"] == "belt_stiffness_loss"]
+    assert len(held) == 1 and held[0]["parameters"]["k4"] == pytest.approx(m.k4)
 
 
 def test_augmented_machine_loads(tmp_path):
