@@ -6,7 +6,7 @@ branch map (docs/branch_map.csv) finds more than one steady response, analysed b
 A control passes when no effect is named: at a multistable speed the plant settles on one
 response and the twin must find that one instead of explaining the other branch by an effect.
 Prints one line per speed (what the plant's cycle does, what was found, the error, seconds) and
-the pass rate (one run).
+the pass rate (one run); exits 1 when a control fails.
 """
 
 from __future__ import annotations
@@ -63,7 +63,7 @@ def main() -> int:
               f"[{r['error_before']['nrmse']:.3f} -> {r['error_after']['nrmse']:.3f}, "
               f"{time.perf_counter() - t0:.0f} s]", flush=True)
     print(f"passed {passed} of {len(speeds)} controls (seed {a.seed})")
-    return 0
+    return 0 if passed == len(speeds) else 1
 
 
 if __name__ == "__main__":

@@ -252,7 +252,8 @@ OFFSET_MOVE_DEG = 0.05  # an offset that moves less on top of a candidate leaves
 OFFSET_GAIN = 0.2       # ... and one that removes less of its fit error (a compromise) too
 
 
-def _offset_refits(exps, fits: list[Candidate], say, workers) -> list[Candidate]:
+def _offset_refits(exps: list[Experiment], fits: list[Candidate], say: Callable[[str], None],
+                   workers: int) -> list[Candidate]:
     """The leading candidates refitted with the offset: the offset found before any fit is
     pulled by what the nominal twin lacks (0.5 deg by a cam profile error), and an effect
     fitted half a degree off can lose to a wrong one. Where the offset moves on top of a
@@ -272,7 +273,8 @@ def _offset_refits(exps, fits: list[Candidate], say, workers) -> list[Candidate]
             f"nrmse {err:.4f}  ({time.perf_counter() - t0:.2f} s) {_fmt(model[1].parameters)}")
         return Candidate(c.name, model[1].parameters, model[:1], select_nrmse=err,
                          fit_nrmse=pooled(exps, "fit", model, weighted=True)[0],
-                         seconds=c.seconds + time.perf_counter() - t0, evals=c.evals)
+                         seconds=c.seconds + off.seconds + time.perf_counter() - t0,
+                         evals=c.evals + off.evals)  # the backfit's own runs are not counted
 
     alone = next((c.select_nrmse for c in fits if c.name == "tacho_offset"), math.inf)
     # a candidate that explains less than the offset alone leaves the offset's work to it
@@ -326,10 +328,13 @@ def _profile_scan(exps: list[Experiment], model: Effects, cheap: bool = False) -
     """The first effect's size scaled down and up, the second refitted on each: where its fit
     is cheap, every factor of a dense grid is screened (an impact effect's cost has narrow
     holes) by the second's cheap global stage (fitters.SCREENS) or else a few Gauss-Newton
-    steps, and the best four get its whole fit; else a coarse grid, refined locally."""
-    if len(model) != 2 or model[0].name in fx.NUISANCE:
+    steps, and the best four get its whole fit; else a coarse grid, refined locally. A
+    nuisance in the model (the offset refitted with the first) stays underneath as it is."""
+    nuis = tuple(e for e in model if e.name in fx.NUISANCE)
+    real = tuple(e for e in model if e.name not in fx.NUISANCE)
+    if len(real) != 2:
         return model
-    first, second = model
+    first, second = real
     size = _free(first)[0]
     top = fx.bounds(first.name)[size][1]
     best: tuple[float, Effects] = (pooled(exps, "fit", model, weighted=True)[0], model)
@@ -338,17 +343,17 @@ def _profile_scan(exps: list[Experiment], model: Effects, cheap: bool = False) -
         if abs(f - 1.0) < 0.02 or first.parameters[size] * f > top:
             continue
         scaled = Effect(first.name, {**first.parameters, size: first.parameters[size] * f})
+        under = (*nuis, scaled)
         cand: Effects
         if cheap and second.name in SCREENS:
-            cand = (scaled, _screened(exps, second.name, scaled))
+            cand = (*under, _screened(exps, second.name, under))
         else:
-            cand = (scaled, *joint_refine(exps, (second,), (scaled,),
-                                          max_nfev=6 if cheap else 12, check=False,
-                                          polished=False))
+            cand = (*under, *joint_refine(exps, (second,), under, max_nfev=6 if cheap else 12,
+                                          check=False, polished=False))
         scored.append((pooled(exps, "fit", cand, weighted=True)[0], cand))
     scored.sort(key=lambda x: x[0])
     if cheap:
-        refits = [fit_candidate(exps, second.name, (cand[0],)) for _, cand in scored[:4]]
+        refits = [fit_candidate(exps, second.name, cand[:-1]) for _, cand in scored[:4]]
         scored += [(c.fit_nrmse, c.model) for c in refits if c.error is None]
     for err, cand in scored:
         if err < best[0]:
@@ -356,9 +361,9 @@ def _profile_scan(exps: list[Experiment], model: Effects, cheap: bool = False) -
     return best[1]
 
 
-def _screened(exps: list[Experiment], name: str, base: Effect) -> Effect:
+def _screened(exps: list[Experiment], name: str, base: Effects) -> Effect:
     """The effect sized by its fitter's cheap global stage on top of base."""
-    return Effect(name, SCREENS[name](*_fit_view(exps, (base,))))
+    return Effect(name, SCREENS[name](*_fit_view(exps, base)))
 
 
 def backfit(exps: list[Experiment], effects: Effects, sweeps: int = 4) -> Effects:

@@ -50,7 +50,7 @@ def test_effect_is_found_and_fitted(tmp_path, name):
 @pytest.mark.slow
 @pytest.mark.skipif(not os.environ.get("KED_TWIN_KNOWN_FAILURES"),
                     reason="a known failure (README), 50 s: KED_TWIN_KNOWN_FAILURES=1 runs it")
-@pytest.mark.xfail(strict=False, reason="open (README): the pair search names a backlash's "
+@pytest.mark.xfail(strict=True, reason="open (README): the pair search names a backlash's "
                    "unbalance where no single effect removes half of the error (S06), not "
                    "where the backlash alone does; a rescan of the first effect with each "
                    "second there also credited a spurious friction_increase to a lone backlash")
