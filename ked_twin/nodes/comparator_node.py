@@ -24,7 +24,8 @@ above `warn_nrmse` for `auto_window_cycles` compared cycles (a cycle below
 analysis runs on those cycles in a worker; when it finds effects and its error_after is at most
 (1 - `auto_min_improvement`) * error_before, the augmented machine becomes this comparator's
 twin and is published (comparator/adopted_machine, YAML, transient local: sim_node
--p follow_adopted_machine:=true runs it). Each adoption (before, after, effects, parameters,
+-p follow_adopted_machine:=true runs it; an empty string there retracts it: no adopted
+machine, run machine_config). Each adoption (before, after, effects, parameters,
 uncertainty) goes to /diagnostics (`ked_comparator/auto_close_loop`, also once a second) and
 the log. It never flaps: after an analysis the count starts again on cycles compared with the
 twin then in use, and two analyses are at least `auto_min_interval_s` apart; so a machine that
@@ -108,6 +109,7 @@ TWO_SOURCES = "sources on one topic"
 JUMPS_BACK_MAX = 50  # time jumps back in the health's recent_s: more is two interleaved feeds
 LOG_EVERY_S = 10.0  # an input problem that lasts is logged again this often
 OWNED = ("machine_config", "flywheel_inertia")  # followed on params_node, asked in this order
+RETRACTED = ""  # on comparator/adopted_machine: no adopted machine, run machine_config
 
 
 
@@ -159,7 +161,8 @@ INTERFACES = (  # (kind, name, type, what) for --help
     ("publishes", "comparator/augmented_machine", "std_msgs/String",
      "YAML, transient local"),
     ("publishes", "comparator/adopted_machine", "std_msgs/String",
-     "each machine auto_close_loop adopts: YAML, transient local"),
+     "each machine auto_close_loop adopts: YAML, transient local; '' once machine_config "
+     "is taken again (no adopted machine: run machine_config)"),
     ("publishes", "/diagnostics", "diagnostic_msgs/DiagnosticArray",
      "ked_comparator, /input, /close_loop, /auto_close_loop"),
     ("serves", "~/close_loop", "std_srvs/Trigger", "close_loop's analysis of window_cycles"),
@@ -664,6 +667,8 @@ class ComparatorNode(Node):
         self._use_twin(with_J2(m, float(inertia)) if take_J2 else m)
         if take:
             self._config_in_use = str(held)
+            # latched: a sim started later must not run an adopted machine given up here
+            self.pub_adopted.publish(String(data=RETRACTED))
             if held != self.get_parameter("machine_config").value:
                 set_own(self, "machine_config", str(held))  # shows the file the twin is
             self.get_logger().info(f"twin: machine_config {held or '(nominal)'} of "

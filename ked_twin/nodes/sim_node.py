@@ -8,9 +8,11 @@ health on /diagnostics. Speed and flywheel inertia come from ked_params while it
 The machine can change while it runs, without a restart or a jump in the signals: a new
 `machine_config` on ked_params (a YAML path, '' = nominal; set again to the value it holds, it
 replaces an adopted machine), or, with `follow_adopted_machine`, each machine the comparator
-adopts (comparator/adopted_machine, YAML, transient local). The twin switches at its next cycle
-boundary (alpha2 = 2 pi k), continuing from its state. An adopted machine runs with its own J2
-and sets ked_params' flywheel_inertia to it, so flywheel_inertia and model.J2 say what runs.
+adopts (comparator/adopted_machine, YAML, transient local; an empty string there retracts it:
+a pending or running adoption is dropped and machine_config's machine runs). The twin switches
+at its next cycle boundary (alpha2 = 2 pi k), continuing from its state. An adopted machine runs
+with its own J2 and sets ked_params' flywheel_inertia to it, so flywheel_inertia and model.J2
+say what runs.
 """
 
 from __future__ import annotations
@@ -94,7 +96,7 @@ INTERFACES = (  # (kind, name, type, what) for --help
     ("publishes", "/tf_static", "tf2_msgs/TFMessage",
      "frames rocker_accel and camshaft (in frame machine), latched; only if tf2_msgs is installed"),
     ("subscribes", "comparator/adopted_machine", "std_msgs/String",
-     "with follow_adopted_machine: YAML, transient local"),
+     "with follow_adopted_machine: YAML, transient local; '' = none, run machine_config"),
     ("subscribes", "/parameter_events", "rcl_interfaces/ParameterEvent",
      "params_node's sets, as hints"),
     ("calls", "<params_node>/get_parameters", "rcl_interfaces/GetParameters",
@@ -206,6 +208,7 @@ class SimNode(Node):
         self.machine_source = str(g("machine_config").value) or "(nominal)"
         # the machine_config value the machine run (or pending) came from; None: adopted
         self._towards_config: str | None = str(g("machine_config").value)
+        self._running_config: str | None = self._towards_config  # of the machine running
         self.machine_switches = 0
         if g("follow_adopted_machine").value:
             latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -285,12 +288,36 @@ class SimNode(Node):
     def _on_adopted(self, msg: String) -> None:
         import yaml
 
+        if not msg.data.strip():
+            self._adoption_retracted()
+            return
         try:
             m = machine_from_dict(yaml.safe_load(msg.data))
         except (ConfigError, yaml.YAMLError) as e:
             self.get_logger().warning(f"ignored an adopted machine that does not load: {e}")
             return
         self._switch_to(m, "comparator/adopted_machine")
+
+    def _adoption_retracted(self) -> None:
+        """The comparator took machine_config again (an empty adopted_machine): drop a pending
+        or running adoption and run params_node's machine_config (no J2 told: that machine's
+        J2 came to params_node with machine_config)."""
+        if self._towards_config is not None:
+            return  # a machine_config's machine runs, or is next: no adoption to drop
+        value = self._owner_values.get("machine_config", self.get_parameter("machine_config").value)
+        if self._running_config is not None and self._running_config == value:
+            self._pending, self._towards_config = None, value  # it still runs: keep it
+            self.get_logger().info("adopted machine retracted: keeping machine_config "
+                                   f"{value or '(nominal)'}")
+            return
+        m, why = load_config(value)
+        if m is None:
+            self._pending = None
+            self.get_logger().warning(f"adopted machine retracted; machine_config={value!r} "
+                                      f"does not load: {why}")
+            return
+        self._switch_to(m, f"machine_config {value or '(nominal)'} (adoption retracted)",
+                        str(value))
 
     def _switch_to(self, m: Machine, source: str, config: str | None = None) -> None:
         """Run machine m from the next cycle boundary on (a later request replaces it);
@@ -359,6 +386,7 @@ class SimNode(Node):
         self.watch = BranchWatch(m, self.n_cycle)
         self.machine_switches += 1
         self.machine_source = source
+        self._running_config = config
         J2 = float(self.runner.sim.p[d.J2])
         if self.get_parameter("flywheel_inertia").value != J2:
             set_own(self, "flywheel_inertia", J2)
