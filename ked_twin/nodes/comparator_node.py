@@ -241,6 +241,8 @@ class ComparatorNode(Node):
         self.adoptions: list[dict] = []
         self.last_auto: dict | None = None  # the last automatic analysis's outcome
         self._analysing = threading.Lock()
+        self._adoption_due: queue.Queue = queue.Queue()  # from the worker, adopted in _cut
+        self._twin_lock = threading.Lock()  # _use_twin (executor) against _watch (compare worker)
         self.last_report: dict | None = None
         self.requests = 0  # close_loop analyses asked for: each report's request_id
         self._ids = threading.Lock()
@@ -327,6 +329,7 @@ class ComparatorNode(Node):
         self.stream.add_pulse(t)
 
     def _cut(self) -> None:
+        self._adopt_due()
         self._show_J2()
         cycles = self.stream.ready()
         if self.stream.resyncs != self._resyncs_seen:  # started over: the last speed is no guide
@@ -496,48 +499,51 @@ class ComparatorNode(Node):
         """Count a compared cycle towards an automatic analysis; start one when due.
 
         counts: the cycle is a cam motion (a dead sensor's cycles never start a fit)."""
-        g = self.get_parameter
-        if gen != self._twin_gen:
-            return  # compared with the twin before the last adoption
-        self._recent.append(cycle)
-        if not g("auto_close_loop").value:
-            self._streak, self._streak_t0 = 0, None
-            self.auto_state = "off"
-            return
-        warn, hyst = float(g("warn_nrmse").value), float(g("auto_hysteresis").value)
-        if counts and c.nrmse > warn:
-            if self._streak == 0:
-                self._streak_t0 = time.monotonic()
-            self._streak += 1
-        elif c.nrmse < (1.0 - hyst) * warn:
-            self._streak, self._streak_t0 = 0, None
-        need = int(g("auto_window_cycles").value)
-        now = time.monotonic()
-        wait = float(g("auto_min_interval_s").value)
-        if self._streak < need:
-            self.auto_state = f"watching: {self._streak} of {need} cycles above warn"
-        elif self._last_auto is not None and now - self._last_auto < wait:
-            self.auto_state = (f"waiting: {self._streak} cycles above warn, next analysis in "
-                               f"{wait - (now - self._last_auto):.0f} s")
-        elif self._analysing.acquire(blocking=False):
-            cycles = list(self._recent)[-need:]
-            self._last_auto = now
-            self.auto_runs += 1
-            self.auto_state = f"analysing the last {len(cycles)} cycles"
-            self.get_logger().info(f"auto close_loop: {self._streak} cycles above warn_nrmse "
-                                   f"{warn:g}: {self.auto_state}")
-            t_warn = self._streak_t0
-            self._streak, self._streak_t0 = 0, None  # a fresh window after this analysis
-            threading.Thread(target=self._auto_fit, args=(cycles, gen, t_warn),
-                             daemon=True).start()
+        with self._twin_lock:  # not between _use_twin's steps
+            g = self.get_parameter
+            if gen != self._twin_gen:
+                return  # compared with the twin before the last adoption
+            self._recent.append(cycle)
+            if not g("auto_close_loop").value:
+                self._streak, self._streak_t0 = 0, None
+                self.auto_state = "off"
+                return
+            warn, hyst = float(g("warn_nrmse").value), float(g("auto_hysteresis").value)
+            if counts and c.nrmse > warn:
+                if self._streak == 0:
+                    self._streak_t0 = time.monotonic()
+                self._streak += 1
+            elif c.nrmse < (1.0 - hyst) * warn:
+                self._streak, self._streak_t0 = 0, None
+            need = int(g("auto_window_cycles").value)
+            now = time.monotonic()
+            wait = float(g("auto_min_interval_s").value)
+            if self._streak < need:
+                self.auto_state = f"watching: {self._streak} of {need} cycles above warn"
+            elif self._last_auto is not None and now - self._last_auto < wait:
+                self.auto_state = (f"waiting: {self._streak} cycles above warn, next analysis in "
+                                   f"{wait - (now - self._last_auto):.0f} s")
+            elif self._analysing.acquire(blocking=False):
+                cycles = list(self._recent)[-need:]
+                self._last_auto = now
+                self.auto_runs += 1
+                self.auto_state = f"analysing the last {len(cycles)} cycles"
+                self.get_logger().info(f"auto close_loop: {self._streak} cycles above warn_nrmse "
+                                       f"{warn:g}: {self.auto_state}")
+                t_warn = self._streak_t0
+                self._streak, self._streak_t0 = 0, None  # a fresh window after this analysis
+                threading.Thread(target=self._auto_fit, args=(cycles, gen, t_warn),
+                                 daemon=True).start()
 
     def _auto_fit(self, cycles, gen: int, t_warn: float | None) -> None:
-        """The automatic analysis, in a worker: adopt what it finds when clearly better."""
+        """The automatic analysis, in a worker: a machine clearly better is handed to the
+        executor to adopt (_adopt_due), so it never interleaves with a machine_config taken."""
         import yaml
 
         from ..analysis.pipeline import InputError
 
         t_start = time.monotonic()
+        handed = False  # to the executor, which releases _analysing once it has decided
         try:
             base = self.machine
             _ident, report, line, text = self._analyse(cycles, base, by="auto_close_loop")
@@ -561,25 +567,10 @@ class ComparatorNode(Node):
                 twins = TwinCache(m)
                 rpm = 60.0 / (cycles[-1][1] - cycles[-1][0])
                 twins(rpm)  # computed here, so the next cycle is compared at once
-                if gen != self._twin_gen:  # machine_config was set meanwhile: it wins
-                    outcome["adopted"], why = False, "the twin changed during the analysis"
-                else:
-                    outcome["adopted"], why = True, "adopted"
-                    outcome["since_first_warn_s"] = (time.monotonic() - t_warn
-                                                     if t_warn is not None else None)
-                    self.adoptions.append(outcome)
-                    self.adopt(m, text, twins)
-            self.last_auto = outcome
-            names = " + ".join(f"{e['name']} {e['parameters']}" for e in effs) or "none"
-            msg = (f"auto close_loop: {why}: effects {names}, nrmse {before:.3f} -> "
-                   f"{after:.3f} on {len(cycles)} cycles ({outcome['analysis_s']:.1f} s)")
-            self.auto_state = (f"adopted {len(self.adoptions)}: {names}" if outcome["adopted"]
-                               else f"not adopted ({why})")
-            if outcome["adopted"]:
-                self.get_logger().warning(msg)
-            else:
-                self.get_logger().info(msg)
-            self._diagnose_auto()
+                self._adoption_due.put((gen, m, text, twins, outcome, t_warn))
+                handed = True
+                return
+            self._auto_done(outcome, why)
         except (InputError, RecordingError, ConfigError) as e:
             self.last_auto = {"adopted": False, "error": str(e)}
             self.auto_state = f"analysis not run: {e}"
@@ -589,17 +580,61 @@ class ComparatorNode(Node):
             self.auto_state = f"analysis failed: {e}"
             self.get_logger().error(f"auto close_loop failed: {e}")
         finally:
+            if not handed:
+                self._analysing.release()
+
+    def _adopt_due(self) -> None:
+        """On the executor, at a cycle cut: adopt the machine an automatic analysis handed
+        over, unless the twin changed since its cycles were compared (a machine_config taken
+        meanwhile wins). Here, not in the worker, so the check and the adoption are one step
+        that _config_answered (also on the executor) cannot come between."""
+        try:
+            gen, m, text, twins, outcome, t_warn = self._adoption_due.get_nowait()
+        except queue.Empty:
+            return
+        try:
+            if gen != self._twin_gen:
+                outcome["adopted"], why = False, "the twin changed during the analysis"
+            else:
+                outcome["adopted"], why = True, "adopted"
+                outcome["since_first_warn_s"] = (time.monotonic() - t_warn
+                                                 if t_warn is not None else None)
+                self.adoptions.append(outcome)
+                self.adopt(m, text, twins)
+            self._auto_done(outcome, why)
+        except Exception as e:  # never into the executor
+            self.last_auto = {"adopted": False, "error": str(e)}
+            self.auto_state = f"adoption failed: {e}"
+            self.get_logger().error(f"auto close_loop: adoption failed: {e}")
+        finally:
             self._analysing.release()
+
+    def _auto_done(self, outcome: dict, why: str) -> None:
+        """Say an automatic analysis's outcome: state, log, /diagnostics."""
+        self.last_auto = outcome
+        effs, before, after = outcome["effects"], outcome["nrmse_before"], outcome["nrmse_after"]
+        names = " + ".join(f"{e['name']} {e['parameters']}" for e in effs) or "none"
+        msg = (f"auto close_loop: {why}: effects {names}, nrmse {before:.3f} -> "
+               f"{after:.3f} on {outcome['cycles']} cycles ({outcome['analysis_s']:.1f} s)")
+        self.auto_state = (f"adopted {len(self.adoptions)}: {names}" if outcome["adopted"]
+                           else f"not adopted ({why})")
+        if outcome["adopted"]:
+            self.get_logger().warning(msg)
+        else:
+            self.get_logger().info(msg)
+        self._diagnose_auto()
 
     def _use_twin(self, m: Machine, twins: TwinCache | None = None) -> None:
         """Compare with machine m from now on (from the next cycle: a cycle takes its twin
         once); the automatic count starts again on cycles compared with it (older comparisons
         are not counted)."""
-        self.machine, self.twins = m, twins if twins is not None else TwinCache(m)
-        self.twin_J2 = twin_J2(m)
-        self._twin_gen += 1
-        self._recent.clear()
-        self._streak, self._streak_t0 = 0, None
+        twins = twins if twins is not None else TwinCache(m)
+        with self._twin_lock:  # a cycle being counted (_watch) sees all of it or none
+            self.machine, self.twins = m, twins
+            self.twin_J2 = twin_J2(m)
+            self._twin_gen += 1
+            self._recent.clear()
+            self._streak, self._streak_t0 = 0, None
 
     def adopt(self, m: Machine, text: str, twins: TwinCache | None = None) -> None:
         """Make machine m (its YAML text) this comparator's twin and publish it on
@@ -692,8 +727,8 @@ class ComparatorNode(Node):
                     f"{claim!r}: it holds {now!r}", throttle_duration_sec=10.0)
 
     def _show_J2(self) -> None:
-        """This node's flywheel_inertia shows the twin's J2 (set on the executor's thread: an
-        adoption happens in a worker)."""
+        """This node's flywheel_inertia shows the twin's J2 (set on the executor's thread, at a
+        cycle cut: a test may adopt from its own thread)."""
         if self.get_parameter("flywheel_inertia").value != self.twin_J2:
             try:
                 set_own(self, "flywheel_inertia", self.twin_J2)
