@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import hashlib
 import math
 import os
 import re
 import signal
+import stat
 import sys
+import tempfile
 import textwrap
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
@@ -98,41 +101,78 @@ class _Stop:
             signal.signal(sig, self)
 
 
+def profile_path() -> str:
+    """Where fast_discovery writes its profile: $XDG_RUNTIME_DIR when it is this user's
+    directory (no one else can plant a file there), else the temp directory, under a name of
+    this user's and this profile text's."""
+    digest = hashlib.sha1(FAST_DDS_PROFILE.encode()).hexdigest()[:12]
+    base = os.environ.get("XDG_RUNTIME_DIR", "")
+    try:
+        st = os.stat(base) if base else None
+    except OSError:
+        st = None
+    if st is None or not stat.S_ISDIR(st.st_mode) or st.st_uid != os.getuid():
+        base = tempfile.gettempdir()
+    return os.path.join(base, f"ked_twin_fastdds_{os.getuid()}_{digest}.xml")
+
+
+def _is_our_profile(path: str) -> bool:
+    """path is a regular file of ours holding FAST_DDS_PROFILE; checked by lstat before it is
+    opened, and opened without following a link or waiting (a FIFO planted at the name must
+    not block the node's start)."""
+    try:
+        st = os.lstat(path)
+        if not stat.S_ISREG(st.st_mode) or st.st_uid != os.getuid():
+            return False
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
+    except OSError:
+        return False
+    try:
+        fst = os.fstat(fd)
+        if not stat.S_ISREG(fst.st_mode) or (fst.st_dev, fst.st_ino) != (st.st_dev, st.st_ino):
+            return False
+        want = FAST_DDS_PROFILE.encode()
+        return os.read(fd, len(want) + 1) == want
+    except OSError:
+        return False
+    finally:
+        os.close(fd)
+
+
 def fast_discovery() -> str | None:
     """Have Fast DDS announce this process's participant every 0.25 s, not every 3 s; the
-    profile file used, or None (another RMW, or a profile of the user's own, is left alone).
+    profile file used, or None: another RMW, a profile of the user's own, the opt-out
+    KED_TWIN_FAST_DISCOVERY=0, or the profile's name taken by a file that is not ours (then
+    Fast DDS's defaults, said in one line on stderr).
 
     A participant that joins later (a recorder, `ros2 topic echo`) is, about one time in four,
     not answered at once on loopback: it learns of the twin's participant only at that one's
     next periodic announcement, so it saw nothing for up to 3 s (the recorder's lost first
     ~2.4 s). Every node of the twin announcing every 0.25 s bounds that wait; loopback traffic
     stays a few hundred bytes per participant per announcement."""
+    if os.environ.get("KED_TWIN_FAST_DISCOVERY", "").strip() == "0":
+        return None
     rmw = os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
     if not rmw.startswith("rmw_fastrtps") or any(
             os.environ.get(v) for v in ("FASTDDS_DEFAULT_PROFILES_FILE",
                                         "FASTRTPS_DEFAULT_PROFILES_FILE")):
         return None
-    import stat
-    import tempfile
-
-    digest = hashlib.sha1(FAST_DDS_PROFILE.encode()).hexdigest()[:12]
-    tmpdir = tempfile.gettempdir()
-    path = os.path.join(tmpdir, f"ked_twin_fastdds_{os.getuid()}_{digest}.xml")
-    try:  # ours, a plain file, this text: else written again (never another user's file)
-        st = os.lstat(path)
-        with open(path) as f:
-            ok = (st.st_uid == os.getuid() and stat.S_ISREG(st.st_mode)
-                  and f.read() == FAST_DDS_PROFILE)
-    except OSError:
-        ok = False
-    if not ok:
-        fd, tmp = tempfile.mkstemp(dir=tmpdir, prefix="ked_twin_fastdds_", suffix=".xml")
-        with os.fdopen(fd, "w") as f:
-            f.write(FAST_DDS_PROFILE)
+    path = profile_path()
+    if not _is_our_profile(path):  # written again, whole or not at all (nodes start together)
+        tmp = None
         try:
-            os.replace(tmp, path)  # whole or not at all, for nodes starting together
-        except OSError:  # the name is taken by someone else's file: use our own
-            path = tmp
+            fd, tmp = tempfile.mkstemp(dir=os.path.dirname(path), prefix="ked_twin_fastdds_",
+                                       suffix=".xml")
+            with os.fdopen(fd, "w") as f:
+                f.write(FAST_DDS_PROFILE)
+            os.replace(tmp, path)  # refused over another user's file in a sticky /tmp
+        except OSError as e:
+            if tmp is not None:
+                with contextlib.suppress(OSError):
+                    os.unlink(tmp)  # no file left behind per start
+            print(f"ked_twin: Fast DDS discovery profile not used ({path}: {e.strerror or e}); "
+                  f"participants announce every 3 s", file=sys.stderr)
+            return None
     for v in ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE"):  # 2.x, 3.x
         os.environ[v] = path
     return path
@@ -151,7 +191,7 @@ def run_node(make: Callable[[argparse.Namespace], Node], parser: argparse.Argume
     except RCLError as e:  # a missing or broken --params-file, a trailing -p: one line
         print(f"{parser.prog}: {ros_args_error(e)}", file=sys.stderr)
         return 2
-    fast_discovery()  # before rclpy.init: Fast DDS reads its profile there
+    profile = fast_discovery()  # before rclpy.init: Fast DDS reads its profile there
     stop = _Stop()
     stop.install()
     # our handlers, not rclpy's: those re-raise SIGINT as KeyboardInterrupt wherever the main
@@ -165,6 +205,10 @@ def run_node(make: Callable[[argparse.Namespace], Node], parser: argparse.Argume
     code = 0
     try:
         node = make(ns)
+        if profile is not None:  # once: the participant's settings are not Fast DDS's own
+            node.get_logger().info(f"Fast DDS profile {profile}: participant announced every "
+                                   f"{ANNOUNCE_PERIOD_NS / 1e9:g} s (KED_TWIN_FAST_DISCOVERY=0: "
+                                   f"Fast DDS's defaults)")
         warn_unknown_parameters(node, argv)
         executor = rclpy.get_global_executor()
         executor.add_node(node)
