@@ -385,7 +385,10 @@ def describe(p: Decl) -> str:
              f"default {p.default_text or repr(p.default)}"]
     if d.floating_point_range:
         r = d.floating_point_range[0]
-        facts.append(f"range [{r.from_value:g}, {r.to_value:g}]")
+        # a bound the check refuses is open: flywheel_inertia is (0, 10], as check_runtime says
+        lo = "(" if p.check is not None and p.check(p.name, r.from_value) else "["
+        hi = ")" if p.check is not None and p.check(p.name, r.to_value) else "]"
+        facts.append(f"range {lo}{r.from_value:g}, {r.to_value:g}{hi}")
     elif d.integer_range:
         r = d.integer_range[0]
         facts.append(f"range [{r.from_value}, {r.to_value}]")

@@ -32,4 +32,19 @@ def test_help_lists_what_the_node_declares(module):
     listed = [t for t in topics - {"/rosout"}
               if f" {t} (" not in p.stdout and f" {t.lstrip('/')} (" not in p.stdout]
     assert not listed, f"topics not in --help: {listed}"
-    assert "range [" in p.stdout
+    assert "range [" in p.stdout or "range (" in p.stdout  # ked_params' are all (lo, hi]
+
+
+@pytest.mark.parametrize("module", NODES)
+def test_help_shows_an_open_bound_open(module):
+    """flywheel_inertia is (0, 10] (check_runtime refuses 0), and its nominal default is the
+    nominal machine's J2, not a number written again."""
+    from ked_twin.model.machine import nominal
+    from ked_twin.nodes._cli import describe
+
+    table = importlib.import_module(f"ked_twin.nodes.{module}").PARAMETERS
+    text = " ".join(describe(next(p for p in table if p.name == "flywheel_inertia")).split())
+    assert "range (0, 10]" in text, text
+    assert f"J2 ({nominal().J2:g} nominal)" in text, text
+    closed = [p for p in table if p.descriptor.floating_point_range and p.check is None]
+    assert all("range [" in describe(p) for p in closed)
