@@ -89,7 +89,7 @@ from ._cli import (
     startup,
     why_not_in,
 )
-from .param_node import RUNTIME, check_runtime, load_config
+from .param_node import J2_DEFAULT_TEXT, RUNTIME, check_runtime, load_config
 
 DRAIN_MAX = 2000  # messages taken per wake-up at most, so timers still get their turn
 THRESHOLDS = ("warn_nrmse", "error_nrmse")  # runtime doubles, in [0, 100]
@@ -146,7 +146,7 @@ PARAMETERS = (  # what the node declares, in this order, and what --help lists
         description="kg m^2, the J2 of the twin in use: follows params_node's flywheel_inertia "
                     "(a start-up value is the twin's until params_node answers)",
         read_only=True, floating_point_range=_range(0.0, 10.0)), check_runtime,
-        "the machine's J2 (0.0922 nominal)"),
+        J2_DEFAULT_TEXT),
 )
 INTERFACES = (  # (kind, name, type, what) for --help
     ("subscribes", "rocker/accel", "sensor_msgs/Imu", "the machine's accelerometer, SENSOR_DATA"),

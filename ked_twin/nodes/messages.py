@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import struct
+from typing import TYPE_CHECKING
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -11,6 +12,9 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import Imu, JointState, TimeReference
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+if TYPE_CHECKING:  # imported where it is used: only the sim's /tf_static needs it
+    from geometry_msgs.msg import TransformStamped
 
 UNKNOWN_COV = [-1.0] + [0.0] * 8
 
@@ -69,7 +73,7 @@ def joint_state(t: float, pos: tuple[float, float], vel: tuple[float, float]) ->
 TF_PARENT = "machine"  # the frame the twin's static frames hang from
 
 
-def static_frames(R_a: float, stamp: Time) -> list:
+def static_frames(R_a: float, stamp: Time) -> list[TransformStamped]:
     """The frames the twin's messages name, for /tf_static: `camshaft` at the machine frame's
     origin, `rocker_accel` R_a along x (the accelerometer's radius, rocker at gamma5 = 0).
     MODEL.md gives no layout of the machine, so these place the rocker axis at the origin

@@ -25,7 +25,7 @@ from rcl_interfaces.msg import (
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from ..model.machine import ConfigError, Machine, load_machine
+from ..model.machine import ConfigError, Machine, load_machine, nominal
 from ._cli import (
     Decl,
     declare_one,
@@ -36,10 +36,12 @@ from ._cli import (
     why_not_in,
 )
 
+NOMINAL_J2 = float(nominal().J2)  # config/machine.yaml's, the one source of it
+J2_DEFAULT_TEXT = f"the machine's J2 ({NOMINAL_J2:g} nominal)"  # --help's default
 RUNTIME = {
     # name: (default, lower bound (open), upper bound (closed), unit)
     "camshaft_speed_rpm": (160.0, 0.0, 600.0, "rpm"),
-    "flywheel_inertia": (0.0922, 0.0, 10.0, "kg m^2 (J2)"),
+    "flywheel_inertia": (NOMINAL_J2, 0.0, 10.0, "kg m^2 (J2)"),
 }
 MODEL_FIELDS = ("J1", "J2", "J3", "J4", "J5", "k1", "k2", "k3_low", "k3_high", "k4", "k5", "q",
                 "tau_b", "R_a", "g1", "g2", "g3", "g4", "Mfb1", "Mfb2", "Mfb4", "Mf1", "Mf2",
@@ -77,7 +79,7 @@ PARAMETERS = (  # what the node declares, in this order, and what --help lists
         description="machine YAML ('' = the nominal machine); settable while it runs: the sim "
                     "switches at its next cycle boundary")),
     *(Decl(n, RUNTIME[n][0], runtime_descriptor(n), check_runtime,
-           "the machine's J2 (0.0922 nominal)" if n == "flywheel_inertia" else "")
+           J2_DEFAULT_TEXT if n == "flywheel_inertia" else "")
       for n in RUNTIME),
     # model.*: the machine in use, never a value of its own (a params file or -p cannot set
     # them); model.J2 is flywheel_inertia, changed with it

@@ -27,6 +27,7 @@ from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, Paramete
 from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
+from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu, JointState, TimeReference
 from std_msgs.msg import Float64MultiArray, String
@@ -50,7 +51,7 @@ from ._cli import (
     startup,
 )
 from .branch_watch import BranchWatch, steadiest_start
-from .param_node import RUNTIME, check_runtime, load_config
+from .param_node import J2_DEFAULT_TEXT, RUNTIME, check_runtime, load_config
 
 SAMPLE_COLS = ("ddgamma5", "alpha2", "dalpha2", "gamma5", "dgamma5")
 PUBLISH_PERIOD_S = 0.005  # s between wake-ups: 10 samples at a time at 2 kHz
@@ -84,7 +85,7 @@ PARAMETERS = (  # what the node declares, in this order, and what --help lists
         read_only=True)),
     MACHINE_CONFIG,
     *(Decl(n, RUNTIME[n][0], mirror_descriptor(n), check_runtime,
-           "the machine's J2 (0.0922 nominal)" if n == "flywheel_inertia" else "")
+           J2_DEFAULT_TEXT if n == "flywheel_inertia" else "")
       for n in RUNTIME),
 )
 INTERFACES = (  # (kind, name, type, what) for --help
@@ -122,7 +123,7 @@ def to_cycle_boundary(runner: Runner, chunk: float) -> float:
     return (steps + 4.0) * sim.dt
 
 
-def publish_static_frames(node: Node, R_a: float):
+def publish_static_frames(node: Node, R_a: float) -> Publisher | None:
     """Publish the frames rocker_accel and camshaft on /tf_static (latched, as
     static_transform_publisher does) when tf2_msgs is installed; it has no PyPI wheel, so
     without it the twin says so once and publishes none. The publisher, or None."""
