@@ -15,6 +15,7 @@ import argparse
 import csv
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +25,8 @@ from .model.branches import Branch, find_branches
 from .model.machine import ConfigError, Machine, load_machine
 
 
-def sweep(m: Machine, speeds: np.ndarray, say=None) -> list[tuple[float, list[Branch]]]:
+def sweep(m: Machine, speeds: np.ndarray, say: Callable[[str], None] | None = None
+          ) -> list[tuple[float, list[Branch]]]:
     """(rpm, branches) for each speed."""
     out = []
     for rpm in speeds:

@@ -123,7 +123,9 @@ def in_window(p: np.ndarray, a2: float) -> bool:
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def smooth_forces(p, tab, t, a1, a2, b3, g4, g5, v1, v2, v3, v4, v5):
+def smooth_forces(p: np.ndarray, tab: np.ndarray, t: float, a1: float, a2: float, b3: float,
+                  g4: float, g5: float, v1: float, v2: float, v3: float, v4: float,
+                  v5: float) -> tuple[float, ...]:
     """Elastic, viscous and position-dependent torques on each inertia (N m), from scalars.
 
     Friction is left out: the caller resolves it (set-valued in the integrator, regularized in

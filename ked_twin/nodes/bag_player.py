@@ -18,6 +18,7 @@ import sys
 import threading
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
@@ -26,6 +27,10 @@ from rosgraph_msgs.msg import Clock
 from ..analysis.recording import _tolerate_unknown_schemas
 from . import messages as msgs
 from ._cli import parser_for, run_node
+
+if TYPE_CHECKING:
+    from rosbags.interfaces import Connection
+    from rosbags.rosbag2 import Reader
 
 
 class BagError(RuntimeError):
@@ -59,7 +64,7 @@ def relative(topic: str) -> str:
     return topic if topic in GLOBAL_TOPICS else topic.lstrip("/")
 
 
-def message_class(msgtype: str):
+def message_class(msgtype: str) -> type:
     """'sensor_msgs/msg/Imu' -> the rclpy message class.
 
     A bag names its own types: only a well-formed name of an installed ROS interface package is
@@ -74,7 +79,8 @@ def message_class(msgtype: str):
         raise BagError(f"message type {msgtype!r} is not available here") from None
 
 
-def open_bag(path: Path, topics: list[str] | None, system: bool = True):
+def open_bag(path: Path, topics: list[str] | None,
+             system: bool = True) -> tuple[Reader, list[Connection]]:
     """(reader, connections to play) of a rosbag2 directory; BagError if unusable.
 
     system False: without SYSTEM_TOPICS, unless topics names them."""

@@ -31,7 +31,8 @@ JUDGED = 3      # cycles in a row that must all differ by more than REPEATS befo
 TWO_PI = 2.0 * math.pi
 
 
-def machine_at(m: Machine, rpm: float, J2: float | None = None):
+def machine_at(m: Machine, rpm: float,
+               J2: float | None = None) -> tuple[Machine, np.ndarray, np.ndarray]:
     """(machine, packed parameters, cam table nodes) of m at rpm with its file's effects, and
     flywheel inertia J2 when given: what the running twin integrates."""
     m2, p, tab = effects.apply(m, rpm, effects.from_machine(m))

@@ -15,6 +15,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 if TYPE_CHECKING:  # imported where it is used: only the sim's /tf_static needs it
     from geometry_msgs.msg import TransformStamped
+    from rclpy.node import Node
 
 UNKNOWN_COV = [-1.0] + [0.0] * 8
 
@@ -112,7 +113,7 @@ def read_labelled_array(m: Float64MultiArray) -> dict[str, np.ndarray]:
     return {k: data[i * n:(i + 1) * n] for i, k in enumerate(names)}
 
 
-def status_name(node, task: str = "") -> str:
+def status_name(node: Node, task: str = "") -> str:
     """A diagnostic status name: the node's fully-qualified name without the leading slash,
     then the task (`ked_comparator/input`; `line2/m7/ked_comparator/input` under a namespace),
     so that two twins' nodes never share a status name on the global /diagnostics."""

@@ -8,9 +8,13 @@ from __future__ import annotations
 
 import struct
 from pathlib import Path
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from rosbags.interfaces import Qos
+    from rosbags.typesys.store import Typestore
 
 from .plant import ACCEL_TOPIC, ACCEL_TYPE, TACHO_TOPIC, TACHO_TYPE
 
@@ -31,7 +35,8 @@ def _split(t: float) -> tuple[int, int]:
     return sec, nsec
 
 
-def imu_template(typestore, frame_id: str = "rocker_accel"):
+def imu_template(typestore: Typestore,
+                 frame_id: str = "rocker_accel") -> tuple[bytearray, int]:
     """(cdr bytes of a template Imu, offset of linear_acceleration.x) for fast patching."""
     from rosbags.typesys.stores.ros2_jazzy import (
         builtin_interfaces__msg__Time as Time,
@@ -52,7 +57,7 @@ def imu_template(typestore, frame_id: str = "rocker_accel"):
     unknown = np.zeros(9)
     unknown[0] = -1.0
 
-    def make(x):
+    def make(x: float) -> bytes:
         return typestore.serialize_cdr(Imu(
             header=Header(stamp=Time(sec=0, nanosec=0), frame_id=frame_id),
             orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0), orientation_covariance=unknown,
@@ -67,7 +72,7 @@ def imu_template(typestore, frame_id: str = "rocker_accel"):
     return bytearray(a), off
 
 
-def tacho_cdr(typestore, t: float, stamp: float) -> bytes:
+def tacho_cdr(typestore: Typestore, t: float, stamp: float) -> bytes:
     """CDR bytes of a TimeReference: time_ref t, header stamp `stamp` (s), source tacho."""
     from rosbags.typesys.stores.ros2_jazzy import (
         builtin_interfaces__msg__Time as Time,
@@ -122,7 +127,7 @@ def write_bag(rec: Samples, path: str | Path, storage: str = "mcap",
     return path
 
 
-def sensor_qos():
+def sensor_qos() -> Qos:
     """What a DAQ driver offers (rclpy's qos_profile_sensor_data): best effort, keep last 5,
     volatile; recorded so that `ros2 bag play` offers the same, not its defaults."""
     from rosbags.interfaces import (

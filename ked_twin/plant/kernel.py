@@ -39,7 +39,7 @@ _A = 1.0 / (1.0 / _W + 0.125)
 
 
 @njit(cache=True, error_model="numpy")
-def modtrap(x):
+def modtrap(x: float) -> tuple[float, float, float]:
     """Normalized modified trapezoid at x in [0, 1]: (s, s', s'')."""
     A, w = _A, _W
     v2 = A / w + 0.25 * A             # s' at x = 3/8 (and 5/8)
@@ -66,7 +66,7 @@ def modtrap(x):
 
 
 @njit(cache=True, error_model="numpy")
-def cam(a2, SEG, FX):
+def cam(a2: float, SEG: np.ndarray, FX: np.ndarray) -> tuple[float, float, float]:
     """Cam law at camshaft angle a2 (rad): B (rad), tau_c = dB/da2, dtau_c (1/rad)."""
     x = a2 - TWO_PI * math.floor(a2 / TWO_PI)
     n = SEG.shape[0]
@@ -99,7 +99,7 @@ def cam(a2, SEG, FX):
 
 
 @njit(cache=True, error_model="numpy")
-def sat(x):
+def sat(x: float) -> float:
     """tanh(x), exactly +-1 in double precision beyond |x| = 20 (skips the call there)."""
     if x > 20.0:
         return 1.0
@@ -109,7 +109,8 @@ def sat(x):
 
 
 @njit(cache=True, error_model="numpy")
-def element(delta, ddelta, k, c, g, mfb, v_s):
+def element(delta: float, ddelta: float, k: float, c: float, g: float, mfb: float,
+            v_s: float) -> float:
     """Torque (N m) of an element: spring-damper, or backlash g with traverse friction mfb.
 
     In contact (|delta| > g/2) k*(delta -+ g/2) + c*ddelta, clamped to 0 where it would
@@ -130,7 +131,7 @@ def element(delta, ddelta, k, c, g, mfb, v_s):
 
 
 @njit(cache=True, error_model="numpy")
-def input_motion(t, P, FX):
+def input_motion(t: float, P: np.ndarray, FX: np.ndarray) -> tuple[float, float]:
     """alpha0 (rad) and dalpha0 (rad/s) at time t (s)."""
     om = P[P_OMEGA]
     a0 = om * t
@@ -144,7 +145,8 @@ def input_motion(t, P, FX):
 
 
 @njit(cache=True, error_model="numpy")
-def rhs(t, y, P, SEG, FX, dy):
+def rhs(t: float, y: np.ndarray, P: np.ndarray, SEG: np.ndarray, FX: np.ndarray,
+        dy: np.ndarray) -> None:
     """dy/dt of the 10-state ODE at (t, y), written into dy; friction tanh(v/v_s)."""
     a1, a2, b3, g4, g5 = y[0], y[1], y[2], y[3], y[4]
     v1, v2, v3, v4, v5 = y[5], y[6], y[7], y[8], y[9]
@@ -244,7 +246,9 @@ def _crossing(a, va, b, vb, h, thr):
 
 
 @njit(cache=True, error_model="numpy")
-def advance(y, t0, h, n, P, SEG, FX, ts, out, tacho_off, cross):
+def advance(y: np.ndarray, t0: float, h: float, n: int, P: np.ndarray, SEG: np.ndarray,
+            FX: np.ndarray, ts: np.ndarray, out: np.ndarray, tacho_off: float,
+            cross: np.ndarray) -> int:
     """n RK4 steps of size h from (t0, y); y is overwritten with the end state.
 
     ts: sorted sample instants in [t0, t0 + n*h]; out[j, :10] = state, out[j, 10:] =
@@ -304,7 +308,8 @@ def advance(y, t0, h, n, P, SEG, FX, ts, out, tacho_off, cross):
 
 
 @njit(cache=True, error_model="numpy")
-def accelerations(t, y, P, SEG, FX):
+def accelerations(t: float, y: np.ndarray, P: np.ndarray, SEG: np.ndarray,
+                  FX: np.ndarray) -> np.ndarray:
     """The five accelerations (rad/s^2) at (t, y)."""
     dy = np.empty(10)
     rhs(t, y, P, SEG, FX, dy)
