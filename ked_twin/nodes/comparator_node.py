@@ -400,8 +400,9 @@ class ComparatorNode(Node):
         for sub in (self._accel_sub, self._tacho_sub):
             pubs = self.get_publishers_info_by_topic(sub.topic_name)
             if len(pubs) > 1:
-                names = ", ".join(sorted(
-                    f"{p.node_namespace.rstrip('/')}/{p.node_name}" for p in pubs))
+                names = ", ".join(sorted(  # a node's name follows its endpoints in discovery
+                    "a node not yet named" if p.node_name.startswith("_NODE_NAME_UNKNOWN")
+                    else f"{p.node_namespace.rstrip('/')}/{p.node_name}" for p in pubs))
                 return (f"{len(pubs)} {TWO_SOURCES} {sub.topic_name} ({names}): their samples "
                         f"interleave; stop all but one, or remap one elsewhere")
         self._jumps.append((now, self.stream.resyncs))
@@ -436,7 +437,7 @@ class ComparatorNode(Node):
             return self.requests
 
     def _analyse(self, cycles, m: Machine, rid: int | None = None,
-                 by: str = "~/close_loop") -> tuple[object, dict, str, str]:
+                 by: str = "~/close_loop", publish: bool = True) -> tuple[object, dict, str, str]:
         """(analysis, report, residual line, augmented machine YAML) of these live cycles of
         machine m, by close_loop's analysis; the report is published on comparator/close_loop
         with its request id (rid: from _next_request, a new one if None), who asked, and when
@@ -461,14 +462,16 @@ class ComparatorNode(Node):
                   "window": {"cycles": len(cycles), "t_start": float(cycles[0][0]),
                              "t_end": float(cycles[-1][1])},
                   **report}
-        self.pub_report.publish(String(data=json.dumps(report)))
+        if publish:
+            self.pub_report.publish(String(data=json.dumps(report)))
         return ident, report, line, augmented_yaml(m, ident)
 
     def _close_loop(self, cycles, rid: int | None = None) -> None:
         from ..analysis.pipeline import InputError
 
+        report = None
         try:
-            _ident, report, line, text = self._analyse(cycles, self.machine, rid)
+            _ident, report, line, text = self._analyse(cycles, self.machine, rid, publish=False)
             self.last_report = report
             self.pub_machine.publish(String(data=text))
             path = self.get_parameter("augmented_config_path").value
@@ -493,6 +496,8 @@ class ComparatorNode(Node):
             self.get_logger().error(f"close_loop failed: {e}")
         finally:
             self._analysing.release()
+        if report is not None:  # last: whoever reads it may ask for the next one at once
+            self.pub_report.publish(String(data=json.dumps(report)))
 
     # --- close_loop by itself: watch, analyse, adopt ---------------------------------------
     def _watch(self, cycle, c, gen: int, counts: bool) -> None:

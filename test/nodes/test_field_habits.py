@@ -252,14 +252,18 @@ def test_two_players_on_one_topic_are_an_input_error(small_bag):
                 assert [s for t, s in probe.seen if t > t_one and s.name == "ked_comparator/input"]
                 second = play(small_bag, "--loop")
                 t_two = time.monotonic()
-                found = wait_for(lambda: two_sources(t_two), 20, "the two-sources error")
+                wait_for(lambda: two_sources(t_two), 20, "the two-sources error")
+                # a node's name can follow its endpoints in discovery: said, then named
+                named = wait_for(lambda: [s for s in two_sources(t_two)
+                                          if s.message.count("/ked_player") == 2], 10,
+                                 "the error naming both players")
             finally:
                 for p in (first, second):
                     if p is not None:
                         stop(p)
-    msg = found[0].message
+    msg = named[0].message
     assert f"2 {TWO_SOURCES} /rocker/accel" in msg or f"2 {TWO_SOURCES} /camshaft/tacho" in msg
-    assert msg.count("/ked_player") == 2, msg
+    assert "_NODE_NAME_UNKNOWN_" not in "".join(s.message for s in two_sources(0.0))
 
 
 def test_the_latched_report_says_when_and_which_request(small_bag):
