@@ -123,19 +123,22 @@ def to_cycle_boundary(runner: Runner, chunk: float) -> float:
     return (steps + 4.0) * sim.dt
 
 
-def publish_static_frames(node: Node, R_a: float) -> Publisher | None:
+def publish_static_frames(node: Node, R_a: float,
+                          pub: Publisher | None = None) -> Publisher | None:
     """Publish the frames rocker_accel and camshaft on /tf_static (latched, as
     static_transform_publisher does) when tf2_msgs is installed; it has no PyPI wheel, so
-    without it the twin says so once and publishes none. The publisher, or None."""
+    without it the twin says so once and publishes none. The publisher (pub, when given, is
+    published on again: the accelerometer moved), or None."""
     try:
         from tf2_msgs.msg import TFMessage
     except ImportError:
         node.get_logger().info("tf2_msgs is not installed: no /tf_static (frames rocker_accel, "
                                "camshaft)")
         return None
-    qos = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                     reliability=ReliabilityPolicy.RELIABLE)
-    pub = node.create_publisher(TFMessage, "/tf_static", qos)
+    if pub is None:
+        qos = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                         reliability=ReliabilityPolicy.RELIABLE)
+        pub = node.create_publisher(TFMessage, "/tf_static", qos)
     pub.publish(TFMessage(transforms=msgs.static_frames(R_a, node.get_clock().now().to_msg())))
     return pub
 
@@ -384,6 +387,10 @@ class SimNode(Node):
     def _switch_now(self, m: Machine, source: str, config: str | None) -> None:
         switch_machine(self.runner, m)
         self.machine = m
+        if m.R_a != self.R_a:  # the accelerometer sits elsewhere: its reading and its frame
+            self.R_a = m.R_a
+            if self.pub_tf is not None:
+                publish_static_frames(self, self.R_a, self.pub_tf)
         self.watch = BranchWatch(m, self.n_cycle)
         self.machine_switches += 1
         self.machine_source = source

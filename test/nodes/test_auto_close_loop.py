@@ -243,3 +243,37 @@ def test_an_adopted_machine_brings_its_J2_to_ked_params():
                      "ked_params told the adopted J2")
             assert params.get_parameter("model.J2").value == J2
             assert float(sim.runner.sim.p[1]) == J2 == sim.get_parameter("flywheel_inertia").value
+
+
+def test_a_machine_with_its_accelerometer_elsewhere_scales_the_reading(tmp_path):
+    """machine_config naming the same machine with the accelerometer at twice the radius: the
+    dynamics are the same, so the Imu's tangential acceleration (R_a * ddgamma5) doubles from
+    the switch on (before, the sim kept its start-up R_a)."""
+    from sensor_msgs.msg import Imu
+
+    from ked_twin.nodes.messages import sensor_qos
+
+    m0 = nominal()
+    far = machine_from_dict({**m0.to_dict(), "accelerometer_radius": 2.0 * m0.R_a})
+    path = tmp_path / "far.yaml"
+    path.write_text(yaml.safe_dump(far.to_dict(), sort_keys=False))
+    with ros_context():
+        params = ParamNode(parameter_overrides=[Parameter("camshaft_speed_rpm", value=250.0)])
+        sim = SimNode(parameter_overrides=[Parameter("camshaft_speed_rpm", value=250.0)])
+        probe = Probe()
+        accel: list[tuple[float, float]] = []
+        probe.create_subscription(Imu, "/twin/rocker/accel", lambda m: accel.append(
+            (time.monotonic(), abs(m.linear_acceleration.x))), sensor_qos())
+        client = probe.create_client(SetParameters, "/ked_params/set_parameters")
+        with spinning(params, sim, probe):
+            wait_for(lambda: sim._fetched and len(probe.cycles) >= 3, 20, "the sim's cycles")
+            t_set = time.monotonic()
+            assert set_param(client, "machine_config", str(path)).successful
+            wait_for(lambda: sim.machine_switches == 1, 10, "the switch")
+            t_switch = time.monotonic()
+            n = len(probe.cycles)  # 0.24 s a cycle: at least 4 whole ones after the lead
+            wait_for(lambda: len(probe.cycles) >= n + 8, 10, "cycles after the switch")
+    before = max(a for t, a in accel if t < t_set)
+    after = max(a for t, a in accel if t > t_switch + 0.5)  # past what was computed ahead
+    assert after == pytest.approx(2.0 * before, rel=0.05), (before, after)
+    assert sim.R_a == pytest.approx(2.0 * m0.R_a)
