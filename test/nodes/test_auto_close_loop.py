@@ -160,17 +160,27 @@ def test_live_loop_adopts_the_effect_and_nothing_on_a_nominal_machine(bags):
     assert comp.last_auto is not None and comp.last_auto["adopted"] is False
 
 
+def machine_file(m, path):
+    """m written as a machine_config YAML at path (returned)."""
+    path.write_text(yaml.safe_dump(m.to_dict(), sort_keys=False))
+    return path
+
+
+def params_and_sim(rpm: float = 250.0):
+    """ked_params and a sim at rpm, a Probe, and a SetParameters client of ked_params."""
+    params = ParamNode(parameter_overrides=[Parameter("camshaft_speed_rpm", value=rpm)])
+    sim = SimNode(parameter_overrides=[Parameter("camshaft_speed_rpm", value=rpm)])
+    probe = Probe()
+    return params, sim, probe, probe.create_client(SetParameters, "/ked_params/set_parameters")
+
+
 def test_sim_switches_machine_on_ked_params_and_back(tmp_path):
     """machine_config on ked_params: the sim runs that machine from its next cycle boundary,
     continuing from its state (no jump), and '' brings the nominal machine back."""
     aug = machine_with_effects(nominal(), Effect("belt_stiffness_loss", {"k4": 2500.0}))
-    path = tmp_path / "belt.yaml"
-    path.write_text(yaml.safe_dump(aug.to_dict(), sort_keys=False))
+    path = machine_file(aug, tmp_path / "belt.yaml")
     with ros_context():
-        params = ParamNode(parameter_overrides=[Parameter("camshaft_speed_rpm", value=250.0)])
-        sim = SimNode(parameter_overrides=[Parameter("camshaft_speed_rpm", value=250.0)])
-        probe = Probe()
-        client = probe.create_client(SetParameters, "/ked_params/set_parameters")
+        params, sim, probe, client = params_and_sim()
         with spinning(params, sim, probe):
             wait_for(lambda: sim._fetched and len(probe.cycles) >= 3, 20, "the sim's cycles")
             assert not set_param(client, "machine_config", str(tmp_path / "nope.yaml")).successful
@@ -255,16 +265,12 @@ def test_a_machine_with_its_accelerometer_elsewhere_scales_the_reading(tmp_path)
 
     m0 = nominal()
     far = machine_from_dict({**m0.to_dict(), "accelerometer_radius": 2.0 * m0.R_a})
-    path = tmp_path / "far.yaml"
-    path.write_text(yaml.safe_dump(far.to_dict(), sort_keys=False))
+    path = machine_file(far, tmp_path / "far.yaml")
     with ros_context():
-        params = ParamNode(parameter_overrides=[Parameter("camshaft_speed_rpm", value=250.0)])
-        sim = SimNode(parameter_overrides=[Parameter("camshaft_speed_rpm", value=250.0)])
-        probe = Probe()
+        params, sim, probe, client = params_and_sim()
         accel: list[tuple[float, float]] = []
         probe.create_subscription(Imu, "/twin/rocker/accel", lambda m: accel.append(
             (time.monotonic(), abs(m.linear_acceleration.x))), sensor_qos())
-        client = probe.create_client(SetParameters, "/ked_params/set_parameters")
         with spinning(params, sim, probe):
             wait_for(lambda: sim._fetched and len(probe.cycles) >= 3, 20, "the sim's cycles")
             t_set = time.monotonic()
