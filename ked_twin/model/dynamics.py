@@ -13,10 +13,13 @@ Hooks (all zero in the nominal machine):
 - a transmission error on belt element TE_EL (1, 2 or 4): delta += TE_A * sin(TE_N * upstream angle)
 - the cam law: any change is made to the table nodes (cam_law.CamLaw.table), then
   `cam_coefficients` turns them into the kernel's table
+VS is not a hook but the friction law's creep scale (integrate.py, `creep_scale`): 0 gives the
+bare set-valued law.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -29,7 +32,9 @@ TWO_PI = 2.0 * math.pi
 
 (J1, J2, J3, J4, J5, K1, K2, K3L, K3H, K4, K5, Q, TAUB, G1, G2, G3, G4, MFB1, MFB2, MFB4,
  MF1, MF2, MF3, MF4, OMEGA, RIGID, RIP_A, RIP_N, RIP_PH, UNB_T, UNB_PH, PL_T, PL_FROM, PL_TO,
- TE_A, TE_N, TE_EL, A0, OMEGA_DOT, NP) = range(40)
+ TE_A, TE_N, TE_EL, A0, OMEGA_DOT, VS, NP) = range(41)
+
+V_S = 1e-3  # rad/s: the creep velocity scale of friction (MODEL.md's reference v_s)
 
 
 def rpm_to_omega(rpm: float) -> float:
@@ -48,7 +53,36 @@ def pack(m: Machine, rpm: float) -> np.ndarray:
         p[idx] = getattr(m, name)
     p[OMEGA] = rpm_to_omega(rpm)
     p[RIGID] = 1.0 if m.rigid_drive else 0.0
+    p[VS] = creep_scale(m, rpm)
     return p
+
+
+@functools.lru_cache(maxsize=1024)
+def creep_scale(m: Machine, rpm: float) -> float:
+    """The friction law's v_s (rad/s) for machine m at rpm: V_S where some belt's traverse
+    friction can carry every torque that belt transmits, else 0 (the set-valued law).
+
+    A belt whose torque stays below its traverse friction Mfb can ride inside its backlash for
+    ever under the set-valued law, anywhere (a continuum of steady states); creep takes it onto
+    its loaded flank, as a real belt and MODEL.md's reference do. Where every belt's torque
+    exceeds its Mfb once a cycle, the dynamics throw it onto a flank each cycle and the
+    set-valued law is exact and cheaper. The torques are the rigid mechanism's (inertia and
+    bearing friction at constant camshaft speed); for the nominal machine the line is ~85 rpm."""
+    if m.rigid_drive:
+        return 0.0
+    a = np.linspace(0.0, TWO_PI, 3600, endpoint=False)
+    _, tc, dtc = m.cam_law.evaluate(a)
+    om = rpm_to_omega(rpm)
+    ddb3 = dtc * om * om
+    moving = np.sign(tc)
+    T4 = (m.J4 + m.J5) * m.tau_b * ddb3 + m.Mf4 * moving
+    T3 = m.J3 * ddb3 + m.tau_b * T4 + m.Mf3 * moving
+    T2 = tc * T3 + m.Mf2
+    T1 = T2 + m.Mf1
+    for T, g, mfb in ((T1, m.g1, m.Mfb1), (T2, m.g2, m.Mfb2), (T4, m.g4, m.Mfb4)):
+        if g > 0.0 and mfb > 0.0 and float(np.max(np.abs(T))) <= mfb:
+            return V_S
+    return 0.0
 
 
 def cam_coefficients(nodes: np.ndarray) -> np.ndarray:

@@ -9,10 +9,14 @@ shortened so a cycle holds a whole number of steps. The dampers see the velocity
 part second order.
 
 Friction (Coulomb on J1..J4, traverse friction in the belt backlashes, the process-load hook)
-is resolved as the set-valued law it is, implicitly in the new velocity: each friction torque
-R_j lies in [-Mf_j, Mf_j] and either stops its relative velocity within the step or saturates
-against it (projected Gauss-Seidel on the few coupled friction contacts). There is no
-regularization parameter and no step limit from stiff regularized friction.
+is resolved implicitly in the new velocity, so it adds no step limit. The law is the set-valued
+one (each friction impulse in [-Mf*dt, Mf*dt], stopping its relative velocity or saturating;
+coupled contacts by projected Gauss-Seidel) where every belt is thrown onto a flank each cycle.
+Where a belt's traverse friction can carry all it transmits (low speeds: dynamics.creep_scale),
+that law lets it ride anywhere inside its backlash for ever, a continuum of steady states; there
+friction creeps as MODEL.md's reference: R = -Mf*tanh(w/v_s) of the relative velocity after the
+step (one inertia: scalar Newton; coupled contacts: Newton on the convex energy the implicit
+step minimizes), which takes the belt onto its loaded flank as a real drive does.
 """
 
 from __future__ import annotations
@@ -29,6 +33,10 @@ from .dynamics import cam_eval, in_window, input_motion, smooth_forces
 from .machine import Machine
 
 STEPS_PER_PERIOD = 10  # steps per period of the highest natural frequency (see README)
+# the friction contacts, by kind: traverse friction in backlash 1, 2, 4, the process-load window,
+# Coulomb friction on J1..J4 (their last impulses start the next step's solve)
+CONTACT_KINDS = ("backlash1", "backlash2", "backlash4", "window", "Mf1", "Mf2", "Mf3", "Mf4")
+RESIDUAL_SCALE = np.array([1e-5] * 5 + [1e-3] * 5)  # rad, rad/s: a state that repeats
 TWO_PI = 2.0 * math.pi
 
 # Columns of a recorded trajectory.
@@ -39,18 +47,49 @@ NCOL = len(COLS)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _add_contact(c, nc, i_a, g_a, i_b, g_b, offset, bound, imp0, Jinv):
-    """Append a friction contact: w = offset + g_a*v[i_a] + g_b*v[i_b], |impulse| <= bound."""
+def _add_contact(c, nc, kind, i_a, g_a, i_b, g_b, offset, bound, imp0, Jinv):
+    """Append a friction contact: w = offset + g_a*v[i_a] + g_b*v[i_b], |impulse| <= bound;
+    imp0 its impulse to start from, kind which one it is (CONTACT_KINDS)."""
     c[nc, 0], c[nc, 1], c[nc, 2], c[nc, 3], c[nc, 4], c[nc, 5] = i_a, g_a, i_b, g_b, offset, bound
     s = g_a * g_a * Jinv[i_a] + (g_b * g_b * Jinv[i_b] if i_b >= 0 else 0.0)
     c[nc, 6] = 1.0 / s
     c[nc, 7] = imp0
+    c[nc, 8] = kind
     return nc + 1
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def _creep(w, b, vs):
+    """The velocity u = w - b*tanh(u/vs) after a friction velocity change of at most b.
+
+    vs = 0: the set-valued law in closed form (stop within the step or slide, losing b).
+    u lies between 0 and w; Newton starts from the larger of the set-valued answer and the
+    linearized law's, both on the near side of u, and approaches it from there monotonically
+    (tanh is concave on that side)."""
+    if w > b:
+        u = w - b
+    elif w < -b:
+        u = w + b
+    else:
+        u = 0.0
+    if vs <= 0.0 or abs(u) > 20.0 * vs:
+        return u
+    lin = w * vs / (vs + b)
+    if abs(lin) > abs(u):
+        u = lin
+    for _it in range(60):
+        th = math.tanh(u / vs)
+        du = (u + b * th - w) / (1.0 + b / vs * (1.0 - th * th))
+        u -= du
+        if abs(du) <= 1e-11 * vs:
+            break
+    return u
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def _solve_contacts(c, nc, v, Jinv):
-    """Projected Gauss-Seidel: each impulse in [-bound, bound], stopping its w or saturating."""
+    """Projected Gauss-Seidel on the set-valued law: each impulse in [-bound, bound], stopping
+    its relative velocity or saturating against it."""
     for _it in range(200):
         dmax = 0.0
         for j in range(nc):
@@ -79,45 +118,155 @@ def _solve_contacts(c, nc, v, Jinv):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _coulomb(v, b):
-    """Coulomb friction on one inertia in closed form: v after a friction velocity change b."""
-    if v > b:
-        return v - b
-    if v < -b:
-        return v + b
-    return 0.0
+def _logcosh(x):
+    a = abs(x)
+    return a + math.log1p(math.exp(-2.0 * a)) - 0.6931471805599453
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _creep_energy(c, nc, v, vfree, J, vs):
+    """What the implicit step with creep minimizes over the new velocities v."""
+    e = 0.0
+    for i in range(5):
+        e += 0.5 * J[i] * (v[i] - vfree[i]) ** 2
+    for j in range(nc):
+        ib = int(c[j, 2])
+        w = c[j, 4] + c[j, 1] * v[int(c[j, 0])] + (c[j, 3] * v[ib] if ib >= 0 else 0.0)
+        e += c[j, 5] * vs * _logcosh(w / vs)
+    return e
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _solve_creep(c, nc, v, vfree, J, vs, work):
+    """The coupled contacts under the creep law: J (v - vfree) = sum_j a_j P_j with
+    P_j = -bound_j tanh(w_j / vs), by Newton on the convex energy it is the minimum of
+    (5 unknowns; a line search keeps every long step downhill). It starts from the impulses in
+    c[:, 7] (the last step's: one or two iterations while a contact sticks) and leaves the
+    new ones there and the velocities in v."""
+    H = work[:, :5]
+    g = work[:, 5]
+    vt = work[:, 6]
+    for i in range(5):
+        v[i] = vfree[i]
+    for j in range(nc):
+        ia = int(c[j, 0])
+        ib = int(c[j, 2])
+        v[ia] += c[j, 1] * c[j, 7] / J[ia]
+        if ib >= 0:
+            v[ib] += c[j, 3] * c[j, 7] / J[ib]
+    for _it in range(40):
+        for i in range(5):
+            g[i] = J[i] * (v[i] - vfree[i])
+            for k in range(5):
+                H[i, k] = 0.0
+            H[i, i] = J[i]
+        for j in range(nc):
+            ia = int(c[j, 0])
+            ib = int(c[j, 2])
+            ga, gb = c[j, 1], c[j, 3]
+            w = c[j, 4] + ga * v[ia] + (gb * v[ib] if ib >= 0 else 0.0)
+            th = math.tanh(w / vs)
+            f = c[j, 5] * th
+            h = c[j, 5] / vs * (1.0 - th * th)
+            g[ia] += ga * f
+            H[ia, ia] += ga * ga * h
+            if ib >= 0:
+                g[ib] += gb * f
+                H[ib, ib] += gb * gb * h
+                H[ia, ib] += ga * gb * h
+                H[ib, ia] += ga * gb * h
+        # LDL^T of H in place (L below the diagonal, D on it), then the Newton step into vt
+        for i in range(5):
+            for k in range(i):
+                acc = H[i, k]
+                for m in range(k):
+                    acc -= H[i, m] * H[k, m] * H[m, m]
+                H[i, k] = acc / H[k, k]
+            acc = H[i, i]
+            for m in range(i):
+                acc -= H[i, m] * H[i, m] * H[m, m]
+            H[i, i] = acc
+        for i in range(5):
+            acc = -g[i]
+            for m in range(i):
+                acc -= H[i, m] * vt[m]
+            vt[i] = acc
+        slope = 0.0
+        for i in range(4, -1, -1):
+            acc = vt[i] / H[i, i]
+            for m in range(i + 1, 5):
+                acc -= H[m, i] * vt[m]
+            vt[i] = acc
+            slope += g[i] * vt[i]
+        dw = 0.0  # the largest change of a contact's relative velocity
+        for j in range(nc):
+            ib = int(c[j, 2])
+            x = abs(c[j, 1] * vt[int(c[j, 0])] + (c[j, 3] * vt[ib] if ib >= 0 else 0.0))
+            if x > dw:
+                dw = x
+        t = 1.0
+        if dw > 0.5 * vs:  # beyond where tanh is nearly linear: keep the step downhill
+            e0 = _creep_energy(c, nc, v, vfree, J, vs)
+            for _ls in range(40):
+                for i in range(5):
+                    H[i, 0] = v[i] + t * vt[i]  # H's first column is free again: the trial v
+                if _creep_energy(c, nc, H[:, 0], vfree, J, vs) <= e0 + 1e-4 * t * slope:
+                    break
+                t *= 0.5
+        for i in range(5):
+            v[i] += t * vt[i]
+        if t * dw <= 1e-4 * vs:  # quadratic convergence: what is left is ~1e-8 vs
+            break
+    for j in range(nc):
+        ib = int(c[j, 2])
+        w = c[j, 4] + c[j, 1] * v[int(c[j, 0])] + (c[j, 3] * v[ib] if ib >= 0 else 0.0)
+        c[j, 7] = -c[j, 5] * math.tanh(w / vs)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _coupled_friction(p, dt, da0, gap1, gap2, gap4, window, rigid, v, J, Jinv, vs, contacts,
-                      r1, r2, r4):
+                      r1, r2, r4, work, last):
     """Friction contacts coupling inertias (traverse friction in a backlash, process load);
     r_i: the sliding rate a meshing error adds in backlash i.
 
     vs holds the velocities before any friction; they are resolved together with the Coulomb
-    friction of the inertias, by projected Gauss-Seidel, into v.
+    friction of the inertias into v: by Newton under creep (from `last`, each kind's impulse of
+    the last step, which it updates), by projected Gauss-Seidel under the bare set-valued law.
     """
+    creep = p[d.VS] > 0.0
     nc = 0
     first = 2 if rigid else 0
     if not rigid:
         if gap1 and p[d.MFB1] > 0.0:
-            nc = _add_contact(contacts, nc, 0, -1.0, -1, 0.0, da0 + r1, p[d.MFB1] * dt, 0.0,
-                              Jinv)
+            nc = _add_contact(contacts, nc, 0, 0, -1.0, -1, 0.0, da0 + r1, p[d.MFB1] * dt,
+                              last[0] if creep else 0.0, Jinv)
         if gap2 and p[d.MFB2] > 0.0:
-            nc = _add_contact(contacts, nc, 0, 1.0, 1, -1.0, r2, p[d.MFB2] * dt, 0.0, Jinv)
+            nc = _add_contact(contacts, nc, 1, 0, 1.0, 1, -1.0, r2, p[d.MFB2] * dt,
+                              last[1] if creep else 0.0, Jinv)
     if gap4 and p[d.MFB4] > 0.0:
-        nc = _add_contact(contacts, nc, 2, p[d.TAUB], 3, -1.0, r4, p[d.MFB4] * dt, 0.0, Jinv)
+        nc = _add_contact(contacts, nc, 2, 2, p[d.TAUB], 3, -1.0, r4, p[d.MFB4] * dt,
+                          last[2] if creep else 0.0, Jinv)
     if window:
-        nc = _add_contact(contacts, nc, 4, 1.0, -1, 0.0, 0.0, p[d.PL_T] * dt, 0.0, Jinv)
+        nc = _add_contact(contacts, nc, 3, 4, 1.0, -1, 0.0, 0.0, p[d.PL_T] * dt,
+                          last[3] if creep else 0.0, Jinv)
     if nc == 0:
+        for k in range(8):
+            last[k] = 0.0
         return False
     mfs = (p[d.MF1], p[d.MF2], p[d.MF3], p[d.MF4])
     for i in range(first, 4):
         if mfs[i] > 0.0:
-            # warm start from the closed-form Coulomb impulse already in v
-            nc = _add_contact(contacts, nc, i, 1.0, -1, 0.0, 0.0, mfs[i] * dt,
-                              (v[i] - vs[i]) * J[i], Jinv)
-    _solve_contacts(contacts, nc, v, Jinv)
+            # warm start: the last step's impulse, or the closed-form one already in v
+            nc = _add_contact(contacts, nc, 4 + i, i, 1.0, -1, 0.0, 0.0, mfs[i] * dt,
+                              last[4 + i] if creep else (v[i] - vs[i]) * J[i], Jinv)
+    if creep:
+        _solve_creep(contacts, nc, v, vs, J, p[d.VS], work)
+        for k in range(8):
+            last[k] = 0.0
+        for j in range(nc):
+            last[int(contacts[j, 8])] = contacts[j, 7]
+    else:
+        _solve_contacts(contacts, nc, v, Jinv)
     return True
 
 
@@ -134,7 +283,10 @@ def _run(p, tab, q, v, t0, dt, n_steps, stride, out):
     has_window = p[d.PL_T] != 0.0
     b1, b2, b3f, b4 = (p[d.MF1] * dt / J[0], p[d.MF2] * dt / J[1], p[d.MF3] * dt / J[2],
                        p[d.MF4] * dt / J[3])
-    contacts = np.empty((8, 8))
+    vs_ = p[d.VS]
+    contacts = np.empty((8, 9))
+    work = np.empty((5, 8))
+    last = np.zeros(8)
     vv = np.empty(5)
     vs = np.empty(5)
     x1, x2, x3, x4, x5 = q[0], q[1], q[2], q[3], q[4]
@@ -161,17 +313,17 @@ def _run(p, tab, q, v, t0, dt, n_steps, stride, out):
         w4 = u4 + dt * F4 * Jinv[3]
         w5 = u5 + dt * F5 * Jinv[4]
         if not rigid:
-            u1 = _coulomb(w1, b1)
-            u2 = _coulomb(w2, b2)
-        u3 = _coulomb(w3, b3f)
-        u4 = _coulomb(w4, b4)
+            u1 = _creep(w1, b1, vs_)
+            u2 = _creep(w2, b2, vs_)
+        u3 = _creep(w3, b3f, vs_)
+        u4 = _creep(w4, b4, vs_)
         u5 = w5
         window = has_window and in_window(p, x2)
         if gap1 or gap2 or gap4 or window:
             vs[0], vs[1], vs[2], vs[3], vs[4] = w1, w2, w3, w4, w5
             vv[0], vv[1], vv[2], vv[3], vv[4] = u1, u2, u3, u4, u5
             if _coupled_friction(p, dt, da0, gap1, gap2, gap4, window, rigid, vv, J, Jinv, vs,
-                                 contacts, r1, r2, r4):
+                                 contacts, r1, r2, r4, work, last):
                 u1, u2, u3, u4, u5 = vv[0], vv[1], vv[2], vv[3], vv[4]
         if stride > 0 and n % stride == 0 and k < out.shape[0]:
             out[k, 0] = t
@@ -355,9 +507,21 @@ def steady_state(m: Machine, rpm: float, p: np.ndarray | None = None,
         sim.set_state(xn, 0.0)
         return cycle_change(sim.run(n, 1)[:, C["ddgamma5"]], a), xn
 
+    def residual(x: np.ndarray, xn: np.ndarray) -> float:
+        return float(np.max(np.abs(xn - x) / RESIDUAL_SCALE))
+
     best, x_next = change_from(x)
+    res = residual(x, x_next)
+    kept = (res, x.copy(), best, x_next)
+    uphill = 1
+    # whether the state's residual still halves with each step; a warm start (a fit, from the
+    # branch's orbit) is taken as settled once its cycles repeat
+    creep = sim.p[d.VS] > 0.0
+    improving = creep and x0 is None
     for _ in range(max_newton):
-        if best < newton_tol:
+        # done when cycles repeat and the state does too, or has stopped closing in (the
+        # scheme's own cycle-to-cycle jitter); cycles alone can repeat while a belt creeps
+        if best < newton_tol and (res < 1.0 or not improving):
             break
         r = x_next - x
         Xp = x[None, :] + np.diag(scale)
@@ -365,16 +529,32 @@ def steady_state(m: Machine, rpm: float, p: np.ndarray | None = None,
         Jm = ((mapped - shift - Xp) - r[None, :]).T / scale[None, :]
         mult = np.linalg.eigvals(Jm + np.eye(10))
         dx = np.linalg.lstsq(Jm, -r, rcond=1e-10)[0]
-        # the map is only piecewise smooth (stick-slip, backlash): damp the step until it helps
+        # the map is only piecewise smooth (stick-slip, backlash): damp the step until it helps,
+        # the cycle's acceleration or the state's own residual (a belt creeping onto its flank
+        # moves the state a long way before the cycle settles)
         lam = 1.0
         while lam > 0.05:
             ch, xn = change_from(x + lam * dx)
-            if ch < best:
-                x, best, x_next = x + lam * dx, ch, xn
+            rn = residual(x + lam * dx, xn)
+            if ch < best or (creep and rn < 0.5 * res):
+                improving = creep and rn < 0.5 * res
+                x, best, x_next, res = x + lam * dx, ch, xn, rn
                 break
             lam *= 0.5
         else:
-            break
+            if uphill == 0 or not creep:
+                break
+            # one full step uphill: where a belt is carried inside its backlash by friction,
+            # the cycle map is nearly neutral far from the orbit and Newton's first step
+            # overshoots; the next comes back onto the orbit
+            uphill -= 1
+            ch, xn = change_from(x + dx)
+            x, best, x_next, res = x + dx, ch, xn, residual(x + dx, xn)
+            improving = True
+        if res < kept[0]:
+            kept = (res, x.copy(), best, x_next)
+    if creep and res > kept[0]:  # the uphill step never came back
+        res, x, best, x_next = kept
     x0 = x.copy()
     sim.set_state(x, 0.0)
     cycles = []

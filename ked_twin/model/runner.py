@@ -77,6 +77,7 @@ class Runner:
         if not (math.isfinite(rpm) and rpm > 0):
             raise ValueError(f"speed must be finite and > 0, got {rpm}")
         self.target_omega = rpm * TWO_PI / 60.0
+        self.sim.p[d.VS] = d.creep_scale(self.m, rpm)  # the friction law of the new speed
 
     def set_J2(self, J2: float) -> None:
         """New flywheel inertia, at once; the state is kept (a flywheel clamped on, running)."""

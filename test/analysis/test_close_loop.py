@@ -90,6 +90,18 @@ def test_nominal_recording_at_the_top_speeds_names_nothing(tmp_path, rpm):
     assert any("outside" in n for n in r["notes"]), r["notes"]
 
 
+def test_nominal_recording_at_20_rpm_names_nothing(tmp_path):
+    """At 20 rpm the belts' traverse friction could carry the whole drive: under the bare
+    set-valued law the twin kept them mid-gap, had no 6 Hz mode, was 0.11 from the plant and
+    blamed an effect after a quarter of an hour. With creep below the line (creep_scale) the
+    twin's steady state is the plant's; nothing is named, and the report says the speed is
+    outside the checked range."""
+    r = run(tmp_path, simulate(PlantConfig(rpm=20.0, cycles=4, seed=20)))
+    assert r["effects"] == [], (r["effects"], r["reason"])
+    assert r["error_before"]["nrmse"] < 0.03, r["error_before"]
+    assert any("outside" in n for n in r["notes"]), r["notes"]
+
+
 def test_effect_outside_the_list_is_described_not_forced(tmp_path):
     """A physical change EFFECTS.md lacks: a stiffer rocker shaft (k5 + 40 %, a reinforced
     rocker), which no candidate parametrises. The residual is described where the rocker's

@@ -9,12 +9,14 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.linalg import eigh
 
 from ked_twin.model import dynamics as d
 from ked_twin.model import effects
 from ked_twin.model.effects import Effect
-from ked_twin.model.integrate import C, Sim, _coulomb
+from ked_twin.model.integrate import C, Sim, _creep, steady_state
 from ked_twin.model.machine import nominal
 from ked_twin.model.modal import natural_frequencies
 
@@ -126,12 +128,25 @@ def test_two_dof_limit_closed_form():
 # Coulomb friction in the finite-difference kernel (integrate.py)
 # --------------------------------------------------------------------------------------------
 
-def test_coulomb_closed_form_helper():
-    """_coulomb(v, b): friction removes b from |v| and never reverses it: max(|v| - b, 0)."""
+def test_set_valued_friction_closed_form():
+    """_creep(v, b, 0): the bare set-valued law removes b from |v| and never reverses it."""
     for v, b in [(3.0, 1.0), (-3.0, 1.0), (0.5, 1.0), (-0.5, 1.0), (1.0, 1.0), (0.0, 0.2),
                  (2.0, 0.0)]:
         want = math.copysign(max(abs(v) - b, 0.0), v)
-        assert _coulomb(v, b) == pytest.approx(want, abs=1e-15)
+        assert _creep(v, b, 0.0) == pytest.approx(want, abs=1e-15)
+
+
+@settings(max_examples=300, deadline=None)
+@given(w=st.floats(-50.0, 50.0), b=st.floats(0.0, 10.0), vs=st.floats(1e-6, 1e-1))
+def test_creep_solves_the_implicit_tanh_law(w, b, vs):
+    """_creep(w, b, vs) = u with u = w - b tanh(u / vs): between 0 and w (friction never
+    reverses a velocity), within b of w, and the set-valued answer once it slides fast."""
+    u = _creep(w, b, vs)
+    assert u == pytest.approx(w - b * math.tanh(u / vs), abs=1e-9 * max(1.0, abs(w)))
+    assert min(0.0, w) - 1e-12 <= u <= max(0.0, w) + 1e-12
+    assert abs(u - w) <= b + 1e-12
+    if abs(w) > b + 25.0 * vs:
+        assert u == pytest.approx(_creep(w, b, 0.0), abs=1e-12 * max(1.0, abs(w)))
 
 
 def _isolated(**friction):
@@ -165,7 +180,8 @@ COAST_T_STOP = 0.05373  # s, not a whole number of steps
 @pytest.mark.parametrize("i", [0, 1, 2, 3])
 @pytest.mark.parametrize("v0", [3.0, -2.0])
 def test_kernel_coulomb_coast_stops_at_J_v0_over_Mf(i, v0):
-    """One inertia J_i (i = 1..4) coasting from v0 against its Coulomb friction Mf alone.
+    """One inertia J_i (i = 1..4) coasting from v0 against its Coulomb friction Mf alone,
+    under the bare set-valued law (p[VS] = 0).
 
     Checked against the continuous solution v(t) = v0 - sign(v0) Mf/J t, t_stop = J |v0| / Mf:
     - while it slides, the deceleration is exactly Mf/J (the kernel's velocity after each step
@@ -178,6 +194,7 @@ def test_kernel_coulomb_coast_stops_at_J_v0_over_Mf(i, v0):
     Mf = J * abs(v0) / COAST_T_STOP
     m = _isolated(**{f"Mf{i + 1}": Mf})
     p = d.pack(m, 160.0)
+    p[d.VS] = 0.0  # the bare set-valued law (the twin's creep is tested below)
     dt = 1e-4
     n = int(1.5 * COAST_T_STOP / dt)
     u, t_end, x = _coast(p, i, v0, dt, n)
@@ -195,14 +212,15 @@ def test_kernel_coulomb_coast_stops_at_J_v0_over_Mf(i, v0):
 
 def test_kernel_process_load_window_friction_on_J5():
     """J5 (no bearing friction of its own) coasting inside the process-load window: the window's
-    torque bound PL_T acts as Coulomb friction through the kernel's projected Gauss-Seidel
-    solver, so J5 stops at t = J5 v0 / PL_T, within one step, and stays stopped; outside the
-    window the same J5 keeps its speed (nothing else acts on it)."""
+    torque bound PL_T acts as Coulomb friction through the kernel's coupled solver (the bare
+    set-valued law: projected Gauss-Seidel), so J5 stops at t = J5 v0 / PL_T, within one step,
+    and stays stopped; outside the window the same J5 keeps its speed (nothing else acts on it)."""
     v0 = 2.0
     T = M.J5 * v0 / COAST_T_STOP
     m = _isolated()
     _, p, _ = effects.apply(m, 160.0, Effect("process_load",
                                              {"torque": T, "from_deg": 80.0, "to_deg": 120.0}))
+    p[d.VS] = 0.0  # the bare set-valued law
     dt = 1e-4
     n = int(1.5 * COAST_T_STOP / dt)
     # inside: the camshaft stays at 100 deg (it is not moving and nothing pushes it)
@@ -216,6 +234,43 @@ def test_kernel_process_load_window_friction_on_J5():
     # outside (camshaft at 200 deg): no torque on J5 at all
     u, _, _ = _coast(p.copy(), 4, v0, dt, n, x2=math.radians(200.0))
     np.testing.assert_allclose(u, v0, rtol=1e-9)
+
+
+@pytest.mark.parametrize("ratio", [0.2, 0.6, 0.9])
+def test_kernel_creep_under_a_steady_load(ratio):
+    """J5 held inside the process-load window (bound PL_T) against a steady torque T < PL_T: it
+    creeps at the speed where the tanh law carries T, v = v_s atanh(T / PL_T), whatever the
+    step (the coupled solver's Newton path). The torque: an unbalance at sin = -1, which the
+    few microradians of creep leave unchanged to 1e-9."""
+    PL = 0.05
+    T = ratio * PL
+    m = _isolated()
+    _, p, _ = effects.apply(m, 160.0, Effect("process_load",
+                                             {"torque": PL, "from_deg": 80.0, "to_deg": 120.0}))
+    p[d.UNB_T], p[d.UNB_PH] = T, -math.pi / 2  # -T sin(gamma5 - pi/2) = T cos(gamma5) ~ T
+    p[d.VS] = d.V_S
+    want = p[d.VS] * math.atanh(ratio)
+    for dt in (1e-4, 2.5e-5):
+        u, _, _ = _coast(p.copy(), 4, 0.0, dt, int(0.05 / dt), x2=math.radians(100.0))
+        assert u[-1] == pytest.approx(want, rel=1e-3)
+        assert np.all(u >= 0.0)
+
+
+def test_belts_carry_the_drive_on_their_teeth_at_low_speed():
+    """At 20 rpm the traverse friction (Mfb 3 N m) could carry the whole drive (0.8 N m of
+    bearing friction) with the belts anywhere inside their backlash: the set-valued law keeps
+    them where the rigid start puts them, mid-gap, and the drive then has no 6 Hz mode at all.
+    Creep takes them onto their loaded flanks, as a real belt and MODEL.md's reference: in the
+    twin's steady state both belts are stretched beyond half their backlash, and the camshaft
+    speed swings."""
+    ss = steady_state(M, 20.0)
+    assert ss.periodic
+    a0 = 0.0  # the cycle starts at alpha0 = 0
+    d1 = a0 - ss.x0[0]
+    d2 = ss.x0[0] - ss.x0[1]
+    assert d1 > M.g1 / 2 + 0.5 * M.Mf1 / M.k1 and d2 > M.g2 / 2 + 0.5 * M.Mf2 / M.k2
+    speed = ss.cycle[:, C["dalpha2"]]
+    assert (speed.max() - speed.min()) / speed.mean() > 0.01
 
 
 # --------------------------------------------------------------------------------------------
