@@ -55,6 +55,7 @@ from .param_node import J2_DEFAULT_TEXT, RUNTIME, check_runtime, load_config
 
 SAMPLE_COLS = ("ddgamma5", "alpha2", "dalpha2", "gamma5", "dgamma5")
 PUBLISH_PERIOD_S = 0.005  # s between wake-ups: 10 samples at a time at 2 kHz
+MAX_CLOCK_JUMP_S = 5.0    # s: a clock further ahead of (or behind) the twin than this jumped
 TWO_PI = 2.0 * np.pi
 
 
@@ -438,6 +439,15 @@ class SimNode(Node):
         if self.t0_clock is None:
             self.t0_clock = now
         rel = now - self.t0_clock
+        gap = rel + self.lead - self.runner.t
+        if abs(gap) > MAX_CLOCK_JUMP_S + self.lead:
+            # the clock jumped (a bag's /clock, a suspended process): follow it from the twin's
+            # state instead of computing the whole gap in one callback, deaf to everything
+            self.t0_clock += gap
+            rel -= gap
+            self.get_logger().warning(
+                f"the clock jumped {gap:+.1f} s: the twin runs on from its state, the time in "
+                "between is not simulated", throttle_duration_sec=10.0)
         self._compute_ahead(rel + self.lead)
         base = self.t0_clock
         imu, joints = self._imu_cdr.pack, self._joints_cdr.pack

@@ -152,3 +152,28 @@ def test_burst_of_1000_changes(ros):
     for name, ((lo, hi), _) in draws.items():
         assert all(math.isfinite(v) and lo <= v <= hi for v in taken[name])
         assert params.get_parameter(name).value == good[name][-1]
+
+
+def test_a_clock_jump_is_followed_not_computed(ros):
+    """A /clock that jumps a day ahead (a bag's clock, a process suspended and resumed): the sim
+    follows it from its state within a callback or two, keeps publishing cycles, and never
+    tries to compute the day (which would leave the node deaf, to a signal too, for hours)."""
+    sim = SimNode(parameter_overrides=[Parameter("use_sim_time", value=True),
+                                       Parameter("sample_rate_hz", value=50.0)])
+    probe = CycleProbe()
+    clock_node = Node("test_clock")
+    pub = clock_node.create_publisher(Clock, "/clock", 10)
+    t_model = [1.0]
+
+    def tick():
+        t_model[0] += 0.05
+        pub.publish(Clock(clock=to_time(t_model[0])))
+
+    clock_node.create_timer(0.01, tick)
+    with spinning(sim, probe, clock_node):
+        wait_for(lambda: len(probe.cycles) >= 3, 60, "cycles before the jump")
+        t_model[0] += 86400.0
+        n0 = len(probe.cycles)
+        wait_for(lambda: len(probe.cycles) >= n0 + 3, 20, "cycles after the jump")
+        machine_t = sim.runner.t
+    assert machine_t < 3600.0  # the day was not simulated
