@@ -490,6 +490,11 @@ def steady_state(m: Machine, rpm: float, p: np.ndarray | None = None,
     differ by more than tol (the orbit is unstable or absent: backlash rattle), `periodic` is
     False and `cycles` holds them all. tol defaults to 1 %: the scheme's own cycle-to-cycle
     noise is 0.1-0.4 % at 160 rpm with the default step, while rattling speeds change by 4-50 %.
+    Under creep (p[VS] > 0) a belt can creep for many cycles whose accelerations hardly differ,
+    so a start from rest also asks the state itself to repeat (RESIDUAL_SCALE) while it still
+    closes in, accepts a step that halves that residual, and takes one step uphill where the
+    line search fails (far from the orbit the creep direction is nearly neutral and Newton's
+    first step overshoots; the next comes back).
     """
     sim = make_sim(m, rpm, p, tab, steps_per_period, multiple_of)
     n = round(sim.period / sim.dt)
