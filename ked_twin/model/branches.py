@@ -79,10 +79,12 @@ def transient(m: Machine, rpm: float, x: np.ndarray | None = None, seconds: floa
     return x
 
 
-def _at_speed(p: np.ndarray, rpm: float) -> np.ndarray:
-    """Packed parameters at another speed: only the drive's speed changes."""
+def _at_speed(p: np.ndarray, rpm: float, m: Machine) -> np.ndarray:
+    """Packed parameters at another speed: the drive's speed changes, and the friction law with
+    it where that speed is on the other side of dynamics.creep_scale's line."""
     q = p.copy()
     q[d.OMEGA] = d.rpm_to_omega(rpm)
+    q[d.VS] = d.creep_scale(m, rpm)
     return q
 
 
@@ -101,7 +103,7 @@ def _starts(m: Machine, rpm: float, p, tab, seed: int, neighbours: tuple[float, 
     yield "high amplitude", transient(m, rpm, x, 20.0, p, tab, spp)
     for r in neighbours:
         if r > 0:  # the same machine, effects and all, at the neighbouring speed
-            pr = None if p is None else _at_speed(p, r)
+            pr = None if p is None else _at_speed(p, r, m)
             x = steady_state(m, r, p=pr, tab=tab,
                              x0=transient(m, r, seconds=30.0, p=pr, tab=tab, spp=spp),
                              steps_per_period=spp).x0

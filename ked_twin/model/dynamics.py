@@ -13,8 +13,8 @@ Hooks (all zero in the nominal machine):
 - a transmission error on belt element TE_EL (1, 2 or 4): delta += TE_A * sin(TE_N * upstream angle)
 - the cam law: any change is made to the table nodes (cam_law.CamLaw.table), then
   `cam_coefficients` turns them into the kernel's table
-VS is not a hook but the friction law's creep scale (integrate.py, `creep_scale`): 0 gives the
-bare set-valued law.
+VS is not a hook but the friction law's creep scale (`creep_scale` below; integrate.py uses it):
+0 gives the bare set-valued law.
 """
 
 from __future__ import annotations
@@ -67,9 +67,9 @@ def creep_scale(m: Machine, rpm: float) -> float:
     its loaded flank, as a real belt and MODEL.md's reference do. Where every belt's torque
     exceeds its Mfb once a cycle, the dynamics throw it onto a flank each cycle and the
     set-valued law is exact and cheaper. The torques are the rigid mechanism's (inertia and
-    bearing friction at constant camshaft speed); for the nominal machine the line is ~85 rpm."""
-    if m.rigid_drive:
-        return 0.0
+    bearing friction at constant camshaft speed); for the nominal machine the line is ~83 rpm.
+    The law changes there at one speed (and where a fitted friction or inertia moves a torque
+    across it): the model is continuous on either side, not across."""
     a = np.linspace(0.0, TWO_PI, 3600, endpoint=False)
     _, tc, dtc = m.cam_law.evaluate(a)
     om = rpm_to_omega(rpm)
@@ -79,7 +79,9 @@ def creep_scale(m: Machine, rpm: float) -> float:
     T3 = m.J3 * ddb3 + m.tau_b * T4 + m.Mf3 * moving
     T2 = tc * T3 + m.Mf2
     T1 = T2 + m.Mf1
-    for T, g, mfb in ((T1, m.g1, m.Mfb1), (T2, m.g2, m.Mfb2), (T4, m.g4, m.Mfb4)):
+    belts = ((T4, m.g4, m.Mfb4),) if m.rigid_drive else (  # a rigid drive has belt 4 only
+        (T1, m.g1, m.Mfb1), (T2, m.g2, m.Mfb2), (T4, m.g4, m.Mfb4))
+    for T, g, mfb in belts:
         if g > 0.0 and mfb > 0.0 and float(np.max(np.abs(T))) <= mfb:
             return V_S
     return 0.0

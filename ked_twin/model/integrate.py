@@ -558,7 +558,7 @@ def steady_state(m: Machine, rpm: float, p: np.ndarray | None = None,
             improving = True
         if res < kept[0]:
             kept = (res, x.copy(), best, x_next)
-    if creep and res > kept[0]:  # the uphill step never came back
+    if creep and uphill == 0 and res > kept[0]:  # the uphill step never came back
         res, x, best, x_next = kept
     x0 = x.copy()
     sim.set_state(x, 0.0)

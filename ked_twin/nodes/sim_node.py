@@ -153,6 +153,7 @@ def switch_machine(runner: Runner, m: Machine) -> None:
     p = p.copy()
     for i in (d.OMEGA, d.A0, d.OMEGA_DOT):
         p[i] = old[i]
+    p[d.VS] = d.creep_scale(m2, runner.target_omega * 60.0 / d.TWO_PI)  # where it is heading
     sim.p = p
     sim.tab = d.cam_coefficients(tab)
     sim.dt = 1.0 / (STEPS_PER_PERIOD * highest_frequency(m2))
@@ -441,13 +442,15 @@ class SimNode(Node):
         rel = now - self.t0_clock
         gap = rel + self.lead - self.runner.t
         if abs(gap) > MAX_CLOCK_JUMP_S + self.lead:
-            # the clock jumped (a bag's /clock, a suspended process): follow it from the twin's
-            # state instead of computing the whole gap in one callback, deaf to everything
+            # the clock jumped (a bag's /clock, a suspended process) or the twin fell that far
+            # behind: follow the clock from the twin's state instead of computing the whole gap
+            # in one callback, deaf to everything
             self.t0_clock += gap
             rel -= gap
             self.get_logger().warning(
-                f"the clock jumped {gap:+.1f} s: the twin runs on from its state, the time in "
-                "between is not simulated", throttle_duration_sec=10.0)
+                f"the clock is {gap:+.1f} s from the twin (it jumped, or the twin fell behind): "
+                "the twin runs on from its state, the time in between is not simulated",
+                throttle_duration_sec=10.0)
         self._compute_ahead(rel + self.lead)
         base = self.t0_clock
         imu, joints = self._imu_cdr.pack, self._joints_cdr.pack

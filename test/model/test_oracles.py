@@ -16,7 +16,7 @@ from scipy.linalg import eigh
 from ked_twin.model import dynamics as d
 from ked_twin.model import effects
 from ked_twin.model.effects import Effect
-from ked_twin.model.integrate import C, Sim, _creep, steady_state
+from ked_twin.model.integrate import C, Sim, _add_contact, _creep, _solve_creep, steady_state
 from ked_twin.model.machine import nominal
 from ked_twin.model.modal import natural_frequencies
 
@@ -234,6 +234,41 @@ def test_kernel_process_load_window_friction_on_J5():
     # outside (camshaft at 200 deg): no torque on J5 at all
     u, _, _ = _coast(p.copy(), 4, v0, dt, n, x2=math.radians(200.0))
     np.testing.assert_allclose(u, v0, rtol=1e-9)
+
+
+@settings(max_examples=200, deadline=None)
+@given(vfree=st.lists(st.floats(-0.05, 0.05), min_size=5, max_size=5),
+       start=st.lists(st.floats(-3e-4, 3e-4), min_size=8, max_size=8),
+       r=st.floats(-0.01, 0.01))
+def test_coupled_creep_solves_every_contact_law(vfree, start, r):
+    """_solve_creep on the coupled contacts the kernel builds (traverse friction in backlash
+    1, 2 and 4, the process-load window, Coulomb on J1..J4), from any warm start: the new
+    velocities satisfy J (v - vfree) = sum_j a_j P_j with every P_j = -bound_j tanh(w_j / v_s)
+    of its relative velocity after the step, and the impulses it leaves are those P_j."""
+    J = np.array([M.J1, M.J2, M.J3, M.J4, M.J5])
+    Jinv = 1.0 / J
+    dt, vs = 1e-4, d.V_S
+    c = np.empty((8, 9))
+    nc = 0
+    for kind, (ia, ga, ib, gb, off, mf) in enumerate([
+            (0, -1.0, -1, 0.0, 16.7 + r, M.Mfb1), (0, 1.0, 1, -1.0, r, M.Mfb2),
+            (2, M.tau_b, 3, -1.0, r, M.Mfb4), (4, 1.0, -1, 0.0, 0.0, 0.5),
+            (0, 1.0, -1, 0.0, 0.0, M.Mf1), (1, 1.0, -1, 0.0, 0.0, M.Mf2),
+            (2, 1.0, -1, 0.0, 0.0, M.Mf3), (3, 1.0, -1, 0.0, 0.0, M.Mf4)]):
+        nc = _add_contact(c, nc, kind, ia, ga, ib, gb, off, mf * dt, start[kind], Jinv)
+    vf = np.array(vfree) + np.array([16.7, 16.7, 0.0, 0.0, 0.0])  # the drive near its speed
+    v = np.zeros(5)
+    _solve_creep(c, nc, v, vf, J, vs, np.empty((5, 8)))
+    impulse = np.zeros(5)
+    for j in range(nc):
+        ia, ga, ib, gb, off, bnd = int(c[j, 0]), c[j, 1], int(c[j, 2]), c[j, 3], c[j, 4], c[j, 5]
+        w = off + ga * v[ia] + (gb * v[ib] if ib >= 0 else 0.0)
+        P = -bnd * math.tanh(w / vs)
+        assert c[j, 7] == pytest.approx(P, abs=1e-9 * bnd)
+        impulse[ia] += ga * P
+        if ib >= 0:
+            impulse[ib] += gb * P
+    np.testing.assert_allclose(J * (v - vf), impulse, atol=1e-9 * M.Mfb1 * dt)
 
 
 @pytest.mark.parametrize("ratio", [0.2, 0.6, 0.9])
