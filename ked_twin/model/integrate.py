@@ -124,15 +124,20 @@ def _logcosh(x):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def _relative_velocity(c, j, v):
+    """Contact j's relative velocity w = offset + g_a*v[i_a] + g_b*v[i_b] at velocities v."""
+    ib = int(c[j, 2])
+    return c[j, 4] + c[j, 1] * v[int(c[j, 0])] + (c[j, 3] * v[ib] if ib >= 0 else 0.0)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def _creep_energy(c, nc, v, vfree, J, vs):
     """What the implicit step with creep minimizes over the new velocities v."""
     e = 0.0
     for i in range(5):
         e += 0.5 * J[i] * (v[i] - vfree[i]) ** 2
     for j in range(nc):
-        ib = int(c[j, 2])
-        w = c[j, 4] + c[j, 1] * v[int(c[j, 0])] + (c[j, 3] * v[ib] if ib >= 0 else 0.0)
-        e += c[j, 5] * vs * _logcosh(w / vs)
+        e += c[j, 5] * vs * _logcosh(_relative_velocity(c, j, v) / vs)
     return e
 
 
@@ -164,8 +169,7 @@ def _solve_creep(c, nc, v, vfree, J, vs, work):
             ia = int(c[j, 0])
             ib = int(c[j, 2])
             ga, gb = c[j, 1], c[j, 3]
-            w = c[j, 4] + ga * v[ia] + (gb * v[ib] if ib >= 0 else 0.0)
-            th = math.tanh(w / vs)
+            th = math.tanh(_relative_velocity(c, j, v) / vs)
             f = c[j, 5] * th
             h = c[j, 5] / vs * (1.0 - th * th)
             g[ia] += ga * f
@@ -218,18 +222,16 @@ def _solve_creep(c, nc, v, vfree, J, vs, work):
         if t * dw <= 1e-4 * vs:  # quadratic convergence: what is left is ~1e-8 vs
             break
     for j in range(nc):
-        ib = int(c[j, 2])
-        w = c[j, 4] + c[j, 1] * v[int(c[j, 0])] + (c[j, 3] * v[ib] if ib >= 0 else 0.0)
-        c[j, 7] = -c[j, 5] * math.tanh(w / vs)
+        c[j, 7] = -c[j, 5] * math.tanh(_relative_velocity(c, j, v) / vs)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _coupled_friction(p, dt, da0, gap1, gap2, gap4, window, rigid, v, J, Jinv, vs, contacts,
+def _coupled_friction(p, dt, da0, gap1, gap2, gap4, window, rigid, v, J, Jinv, vfree, contacts,
                       r1, r2, r4, work, last):
     """Friction contacts coupling inertias (traverse friction in a backlash, process load);
     r_i: the sliding rate a meshing error adds in backlash i.
 
-    vs holds the velocities before any friction; they are resolved together with the Coulomb
+    vfree holds the velocities before any friction; they are resolved together with the Coulomb
     friction of the inertias into v: by Newton under creep (from `last`, each kind's impulse of
     the last step, which it updates), by projected Gauss-Seidel under the bare set-valued law.
     """
@@ -258,9 +260,9 @@ def _coupled_friction(p, dt, da0, gap1, gap2, gap4, window, rigid, v, J, Jinv, v
         if mfs[i] > 0.0:
             # warm start: the last step's impulse, or the closed-form one already in v
             nc = _add_contact(contacts, nc, 4 + i, i, 1.0, -1, 0.0, 0.0, mfs[i] * dt,
-                              last[4 + i] if creep else (v[i] - vs[i]) * J[i], Jinv)
+                              last[4 + i] if creep else (v[i] - vfree[i]) * J[i], Jinv)
     if creep:
-        _solve_creep(contacts, nc, v, vs, J, p[d.VS], work)
+        _solve_creep(contacts, nc, v, vfree, J, p[d.VS], work)
         for k in range(8):
             last[k] = 0.0
         for j in range(nc):
@@ -288,7 +290,7 @@ def _run(p, tab, q, v, t0, dt, n_steps, stride, out):
     work = np.empty((5, 8))
     last = np.zeros(8)
     vv = np.empty(5)
-    vs = np.empty(5)
+    vfree = np.empty(5)
     x1, x2, x3, x4, x5 = q[0], q[1], q[2], q[3], q[4]
     u1, u2, u3, u4, u5 = v[0], v[1], v[2], v[3], v[4]
     c1 = c2 = c3 = c4 = c5 = 0.0  # last step's acceleration: v at t_n = v(t_n-1/2) + dt/2 * acc
@@ -320,9 +322,9 @@ def _run(p, tab, q, v, t0, dt, n_steps, stride, out):
         u5 = w5
         window = has_window and in_window(p, x2)
         if gap1 or gap2 or gap4 or window:
-            vs[0], vs[1], vs[2], vs[3], vs[4] = w1, w2, w3, w4, w5
+            vfree[0], vfree[1], vfree[2], vfree[3], vfree[4] = w1, w2, w3, w4, w5
             vv[0], vv[1], vv[2], vv[3], vv[4] = u1, u2, u3, u4, u5
-            if _coupled_friction(p, dt, da0, gap1, gap2, gap4, window, rigid, vv, J, Jinv, vs,
+            if _coupled_friction(p, dt, da0, gap1, gap2, gap4, window, rigid, vv, J, Jinv, vfree,
                                  contacts, r1, r2, r4, work, last):
                 u1, u2, u3, u4, u5 = vv[0], vv[1], vv[2], vv[3], vv[4]
         if stride > 0 and n % stride == 0 and k < out.shape[0]:
