@@ -157,6 +157,7 @@ def _phase_pair(ev, target, make, probe: float, size_hi: float) -> tuple[float, 
     return float(min(math.hypot(u, w), size_hi)), float(math.atan2(w, u) % TWO_PI), err
 
 
+
 def fit_ripple(ev: FitView, target: np.ndarray) -> dict[str, float]:
     amp_hi = bounds("input_speed_ripple")["amplitude"][1]
     o_lo, o_hi = (round(v) for v in bounds("input_speed_ripple")["order"])
@@ -178,15 +179,36 @@ def fit_ripple(ev: FitView, target: np.ndarray) -> dict[str, float]:
 
 
 def fit_unbalance(ev: FitView, target: np.ndarray) -> dict[str, float]:
+    """The linear fit, refined; where the refinement moves far from it and the fit promises
+    (the unbalance rattles a play: a cost with holes along a torque-phase valley), refined
+    again from a spread of sizes at both phases, the best kept."""
     t_hi = bounds("rocker_unbalance")["torque"][1]
 
     def make(t, ph):
         return Effect("rocker_unbalance", {"torque": t, "phase": ph})
+
+    def from_(t0: float, ph0: float) -> dict[str, float]:
+        q = refine(ev, target, "rocker_unbalance", ["torque", "phase"], [t0, ph0],
+                   [0.0, ph0 - math.pi], [t_hi, ph0 + math.pi], {}, max_nfev=20)
+        q["phase"] %= TWO_PI
+        return q
+
+    def cost(q: dict[str, float]) -> float:
+        return sse(ev, target, "rocker_unbalance", q)
+
     t, ph, _ = _phase_pair(ev, target, make, 0.5, t_hi)
-    q = refine(ev, target, "rocker_unbalance", ["torque", "phase"], [t, ph],
-               [0.0, ph - math.pi], [t_hi, ph + math.pi], {}, max_nfev=20)
-    q["phase"] %= TWO_PI
+    q = from_(t, ph)
+    moved = (abs(q["torque"] - t) > NONLINEAR_MOVE * max(t, 1e-9)
+             or abs(math.remainder(q["phase"] - ph, TWO_PI)) > math.radians(20.0))
+    if moved and cost(q) < 0.5 * float(np.sum((target - ev.nominal) ** 2)):
+        found = [q] + [from_(min(f * q["torque"], t_hi), ph0)
+                       for ph0 in (ph, q["phase"]) for f in NONLINEAR_STARTS]
+        q = min(found, key=cost)
     return q
+
+
+NONLINEAR_MOVE = 0.3                      # a refinement this far from the linear fit ...
+NONLINEAR_STARTS = (0.75, 1.25, 1.6, 2.0)  # ... is redone from these sizes (x its torque)
 
 
 def screen_unbalance(ev: FitView, target: np.ndarray) -> dict[str, float]:
@@ -227,17 +249,44 @@ def _best_of(ev, target, name, cands: list[dict[str, float]], size: str, probe: 
 
 
 def fit_profile(ev: FitView, target: np.ndarray) -> dict[str, float]:
-    """A bump or dent on the cam: every centre on the model at one width, sized on the
-    linear response; the best centres then over widths; then refined."""
+    """A bump or dent on the cam: its response at a few widths and coarse centres, each shifted
+    over the grid to every centre near it and sized on the linear response (the best centre to
+    a grid point, either sign); the best of them on the full model, then refined. At speed a
+    narrow bump's ringing moves with its centre by a grid point's worth: 5-degree steps at one
+    width had mistaken an 11-degree bump at 369 rpm for a dent 7 degrees on (0.13 against 0.03)."""
     h_lo, h_hi = bounds("cam_profile_error")["height"]
     w_lo, w_hi = bounds("cam_profile_error")["width_deg"]
     probe = 1e-3
-    cands = [{"center_deg": float(c), "width_deg": 16.0} for c in range(0, 360, 5)]
-    top = _best_of(ev, target, "cam_profile_error", cands, "height", probe, keep=12)
-    centres = _dedupe(top, ("center_deg",), 8.0, 3)
-    widths = [{"center_deg": c["center_deg"], "width_deg": w} for c in centres
-              for w in (6.0, 10.0, 24.0, 36.0)] + centres
-    best = _best_of(ev, target, "cam_profile_error", widths, "height", probe, keep=3)[0]
+    r = target - ev.nominal
+    rr = float(r @ r)
+    sizes = [v.nominal.size for v in getattr(ev, "views", [ev])]  # a Stack's experiments
+    dpp = 360.0 / max(sizes)
+    reach = round(0.5 * PROFILE_STEP_DEG / dpp) + 1
+    screened = []
+    for w in PROFILE_WIDTHS:
+        for c0 in np.arange(0.0, 360.0, PROFILE_STEP_DEG):
+            def make(v: float, c0: float = float(c0), w: float = w) -> Effect:
+                return Effect("cam_profile_error",
+                              {"height": v, "center_deg": c0, "width_deg": w})
+            s1 = _linear(ev, make, probe)
+            ss = float(s1 @ s1)
+            if ss == 0.0:
+                continue
+            for d in range(-reach, reach + 1):  # the response moved d grid points later
+                k = float(_shifted(s1, sizes, d * dpp) @ r) / ss
+                screened.append((rr - k * k * ss, {"height": float(np.clip(k, h_lo, h_hi)),
+                                                   "center_deg": float((c0 + d * dpp) % 360.0),
+                                                   "width_deg": w}))
+    screened.sort(key=lambda x: x[0])
+    top: list[dict[str, float]] = []
+    for _, q in screened:
+        if all(o["width_deg"] != q["width_deg"]
+               or abs((q["center_deg"] - o["center_deg"] + 180) % 360 - 180) >= 4.0
+               for o in top):
+            top.append(q)
+        if len(top) == PROFILE_KEEP:
+            break
+    best = min(top, key=lambda q: sse(ev, target, "cam_profile_error", q))
     c, w = best["center_deg"], best["width_deg"]
     q = coordinate(ev, target, "cam_profile_error", best, {
         "height": (h_lo, h_hi), "center_deg": (c - 4, c + 4),
@@ -248,6 +297,17 @@ def fit_profile(ev: FitView, target: np.ndarray) -> dict[str, float]:
                [h_hi, c + 3, min(w_hi, w * 1.4)], {}, max_nfev=15)
     q["center_deg"] %= 360.0
     return q
+
+
+def _shifted(x: np.ndarray, sizes: list[int], deg: float) -> np.ndarray:
+    """x (blocks of the given sizes, each one cycle) with every block moved deg later."""
+    parts = np.split(x, np.cumsum(sizes)[:-1])
+    return np.concatenate([np.roll(b, round(deg * b.size / 360.0)) for b in parts])
+
+
+PROFILE_WIDTHS = (6.0, 9.0, 13.0, 19.0, 28.0, 40.0)  # deg: each 1.4-1.5x the last
+PROFILE_STEP_DEG = 30.0   # coarse centres; each shifted over +-half a step
+PROFILE_KEEP = 8          # screened candidates ranked on the full model
 
 
 def _dedupe(cands: list[dict], keys: tuple[str, ...], min_sep: float, k: int) -> list[dict]:
