@@ -199,6 +199,8 @@ def analyse(recordings: list[tuple[Recording, str]], m: Machine,
         phi, u = phi + d, math.radians(sel.uncertainty[k]["deg"])
         sel.uncertainty = [x for e, x in zip(sel.effects, sel.uncertainty, strict=True)
                            if e.name not in fx.NUISANCE]
+        sel.ties = [x for e, x in zip(sel.effects, sel.ties, strict=True)
+                    if e.name not in fx.NUISANCE]
         sel.effects = tuple(e for e in sel.effects if e.name not in fx.NUISANCE)
         for e in exps:  # each recording's own tachometer, corrected alike
             e.ev.set_offset(e.ev.offset + d)

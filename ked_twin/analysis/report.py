@@ -36,8 +36,8 @@ def report_dict(sources: list[str], a: Analysis) -> dict:
     """The JSON report of INTERFACE.md, schema 2, with the diagnostic extras."""
     sel = a.selection
     err = errors(a)
-    effs = [{**e.to_dict(), "uncertainty": u}
-            for e, u in zip(sel.effects, sel.uncertainty, strict=True)]
+    effs = [{**e.to_dict(), "uncertainty": u, "ambiguous_with": t}
+            for e, u, t in zip(sel.effects, sel.uncertainty, sel.ties, strict=True)]
     first = [c for c in (sel.rounds[0] if sel.rounds else []) if c.name not in NUISANCE]
     periodic = all(e.ev.nominal_periodic for e in a.experiments)
     n_br = max(len(e.ev.branches) for e in a.experiments)
@@ -188,8 +188,8 @@ def summary(r: dict, residual_line: str) -> str:
             ps = ", ".join(f"{k}={v:.4g} +- {e['uncertainty'][k]:.2g}"
                            for k, v in e["parameters"].items())
             lines.append(f"  effect: {e['name']} ({ps})")
-        if r["ambiguous_with"]:
-            lines.append(f"  as good within the noise: {', '.join(r['ambiguous_with'])}")
+            if e.get("ambiguous_with"):
+                lines.append(f"    as good within the noise: {', '.join(e['ambiguous_with'])}")
     else:
         lines.append(f"  effect: none ({r['reason']})")
     lines.append(f"  after: nrmse {r['error_after']['nrmse']:.4f}, rms "

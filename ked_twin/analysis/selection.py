@@ -6,7 +6,9 @@ report the error and are used for nothing else. An effect is added only if, on t
 cycles, it removes at least half of the current model's mean-square error above the floor
 (the measured cycle-to-cycle spread plus the twin's own floor against a real machine); when no
 single effect does but one removes a fifth, pairs of effects are tried (a worn machine rarely
-has one fault). At most three; then every parameter is refined jointly. Where the machine does
+has one fault), and so they are where the first removes half but not nine tenths (a play fitted
+without the unbalance that rattles it takes a wrong size, and what it rattles against does not
+help alone). At most three; then every parameter is refined jointly. Where the machine does
 not repeat its cycle at the recorded speed, no effect is blamed for the spread.
 """
 
@@ -32,7 +34,11 @@ NO_REPEAT_SPREAD = 0.03
 MAX_EFFECTS = 3
 ADD_SHARE = 0.5        # share of the error above the floor an added effect must remove
 PAIR_SHARE = 0.2       # a first effect that removes this much is tried in pairs
-LATER_SHARE = 0.5      # an effect added to others must also halve what is left
+LATER_SHARE = 0.5      # an effect added to others must also halve what is left ...
+DARK_SHARE = 0.75      # ... and remove three quarters of it if it did not rank in the first
+PROMISING = 4          # round's best four (a friction increase under a lone backlash took
+                       # 63 % of the impact's model error; under a cam bump, 80 % of its own)
+WELL_SHARE = 0.9       # a first effect that removes less is tried with every second
 
 
 @dataclass
@@ -161,7 +167,8 @@ class Selection:
     reason: str
     rounds: list[list[Candidate]]
     floor: float
-    ambiguous: list[str] = field(default_factory=list)
+    ambiguous: list[str] = field(default_factory=list)   # every effect's ties together
+    ties: list[list[str]] = field(default_factory=list)   # per effect
     uncertainty: list[dict[str, float]] = field(default_factory=list)
 
 
@@ -190,13 +197,14 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
     cur = pooled(exps, "select", chosen, weighted=True)[0]
     say(f"nominal twin: select nrmse {cur:.4f}, floor {floor:.4f}")
     reason = ""
-    pool = list(candidates)
+    partial = False  # the first effect removed less than WELL_SHARE of the excess
+    ties: dict[str, list[str]] = {}  # per effect taken: the candidates as good in its round
     while sum(e.name not in fx.NUISANCE for e in chosen) < MAX_EFFECTS:
         if cur**2 < 1.5 * floor2:
             reason = (f"the remaining error ({cur:.4f}) is within the floor ({floor:.4f}): "
                       "nothing left to explain")
             break
-        names = [n for n in pool if n not in {e.name for e in chosen}]
+        names = [n for n in candidates if n not in {e.name for e in chosen}]
         if not names:
             break
         fits = _fit_all(exps, names, chosen, say, workers)
@@ -206,14 +214,38 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
         excess = cur**2 - floor2
         best = fits[0]
         gain = cur**2 - best.select_nrmse**2
-        if gain >= ADD_SHARE * excess and (not chosen or gain >= LATER_SHARE * cur**2):
+        if partial and len(real_of(chosen)) == 1:
+            # the first effect left much: fitted alone it took a wrong size (a play without
+            # what rattles it), so its size is scanned under each second, against a rescan
+            # of it alone
+            lone = _rescan_alone(exps, chosen)
+            cur_lone = pooled(exps, "select", lone, weighted=True)[0]
+            if cur_lone < cur:
+                say(f"  {real_of(lone)[0].name} rescanned alone: select nrmse {cur_lone:.4f}")
+                chosen, cur = lone, cur_lone
+            pair = _scan_pairs(exps, [c for c in fits if c.name not in fx.NUISANCE
+                                      and c.error is None], say, workers, floor2)
+            if pair is not None and pair.select_nrmse < best.select_nrmse:
+                rounds.append([pair])
+                best = pair
+            gain, excess = cur**2 - best.select_nrmse**2, cur**2 - floor2
+        if chosen:  # the best candidate that passes its own share of what is left
+            best = next((c for c in (best, *fits) if cur**2 - c.select_nrmse**2
+                         >= _later_share(c, rounds[0]) * cur**2), best)
+            gain = cur**2 - best.select_nrmse**2
+        if gain >= ADD_SHARE * excess and (not chosen or gain >= _later_share(best, rounds[0])
+                                           * cur**2):
+            partial = not chosen and gain < WELL_SHARE * excess
+            ties[best.name] = _ties(fits, best, floor2)
             chosen, cur = best.model, best.select_nrmse
-            reason = f"{best.name} removes {100 * gain / excess:.0f} % of the error above the floor"
+            reason = (f"{' + '.join(e.name for e in real_of(chosen))} remove"
+                      f"{'s' if len(real_of(chosen)) == 1 else ''} "
+                      f"{100 * gain / excess:.0f} % of the error above the floor")
             if len(chosen) > 1:  # settle them together (an offset with its effect too)
                 chosen = joint_refine(exps, chosen)
                 cur = pooled(exps, "select", chosen, weighted=True)[0]
         elif gain >= PAIR_SHARE * excess and not chosen:  # pairs: for the first step only
-            pair = _best_pair(exps, fits, say, workers)
+            pair = _best_pair(exps, fits, say, workers, floor2)
             gain2 = cur**2 - pair.select_nrmse**2 if pair else 0.0
             if pair is None or gain2 < ADD_SHARE * excess:
                 reason = (f"no effect or pair removes half of the error above the floor (best "
@@ -228,23 +260,37 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
                       f"{100 * max(gain, 0) / excess:.0f} % of the error above the floor on "
                       "select cycles (needs 50 %)")
             break
-        # later rounds: the promising ones of the first, and the nuisance
-        pool = [c.name for c in rounds[0][:4]] + [n for n in candidates if n in fx.NUISANCE]
+        # later rounds try every candidate again: what is left need not resemble what any
+        # of them explained alone (a friction under a cam bump, what a play rattles against)
     if not chosen and not reason:
         reason = "no candidate"
     sel = Selection(chosen, reason, rounds, floor)
     if sum(e.name not in fx.NUISANCE for e in chosen) > 1:
         sel.effects = joint_refine(exps, backfit(exps, chosen, sweeps=2))
-    if rounds and chosen:
-        first = rounds[0]
-        real = [e for e in chosen if e.name not in fx.NUISANCE]
-        lead = next((c for c in first if real and c.name == real[0].name), first[0])
-        tie = [c.name for c in first if c.name != lead.name and c.name not in fx.NUISANCE and
-               c.select_nrmse**2 - lead.select_nrmse**2 < 0.1 * max(lead.select_nrmse**2
-                                                                   - floor2, 1e-12)]
-        sel.ambiguous = tie
+    sel.ties = [ties.get(e.name, []) for e in sel.effects]
+    sel.ambiguous = list(dict.fromkeys(n for t in sel.ties for n in t))
     sel.uncertainty = uncertainties(exps, sel.effects)
     return sel
+
+
+def _later_share(c: Candidate, first: list[Candidate]) -> float:
+    """What share of the error left an effect added to others must remove: more where it
+    did nothing alone (a candidate that fits what the model gets wrong anywhere is one)."""
+    top = [x.name for x in first if x.name not in fx.NUISANCE][:PROMISING]
+    return LATER_SHARE if c.name in top or c.name in fx.NUISANCE else DARK_SHARE
+
+
+TIE_SHARE = 0.1  # a candidate this close (in mean square) to the one taken is as good
+
+
+def _ties(fits: list[Candidate], taken: Candidate, floor2: float) -> list[str]:
+    """The round's other candidates that explain the select cycles as well as the one taken,
+    within a tenth of what it leaves above the floor, or of the floor where it is below it:
+    the recording cannot tell them apart, and the report says so by name."""
+    lead = taken.select_nrmse**2
+    margin = TIE_SHARE * max(lead - floor2, floor2)
+    return [c.name for c in fits if c.name != taken.name and c.name not in fx.NUISANCE
+            and c.error is None and c.select_nrmse**2 - lead < margin]
 
 
 OFFSET_TOP = 3          # first-round candidates refitted with the tachometer's offset
@@ -285,7 +331,7 @@ def _offset_refits(exps: list[Experiment], fits: list[Candidate], say: Callable[
     return sorted((redone.get(c.name, c) for c in fits), key=lambda c: c.select_nrmse)
 
 
-def _best_pair(exps, fits: list[Candidate], say, workers) -> Candidate | None:
+def _best_pair(exps, fits: list[Candidate], say, workers, floor2: float) -> Candidate | None:
     """The best second effect on top of the best first one (every other candidate: effects
     that interact strongly need not help alone) and of the runner-up (the promising ones).
     The first effect fitted alone takes more than its share, so its size is scanned with the
@@ -295,15 +341,25 @@ def _best_pair(exps, fits: list[Candidate], say, workers) -> Candidate | None:
         others = [c.name for c in (fits if k == 0 else fits[:5]) if c.name != first.name
                   and c.name not in fx.NUISANCE]
         pairs += _fit_all(exps, others, first.model, say, workers)[:None if k == 0 else 1]
-    pairs.sort(key=lambda c: c.select_nrmse)
+    return _scan_pairs(exps, pairs, say, workers, floor2)
+
+
+def _scan_pairs(exps, pairs: list[Candidate], say, workers, floor2: float) -> Candidate | None:
+    """Pairs (second effects fitted on top of a first) with the first's size scanned under
+    each, the best two refined jointly, the better backfitted."""
+    pairs = sorted(pairs, key=lambda c: c.select_nrmse)
     # ranked at the first effect's lone size, a pair says little: every pair whose second
     # effect is cheap to refit is scanned, the dearer ones only when they already rank well
-    scan = [c for i, c in enumerate(pairs) if i < 4 or c.evals < CHEAP_RUNS]
-    if not scan:
+    # and the cheap ones leave more than the floor
+    cheap = [c for c in pairs if c.evals < CHEAP_RUNS]
+    dear = [c for c in pairs[:4] if c.evals >= CHEAP_RUNS]
+    if not cheap and not dear:
         return None
     with ThreadPoolExecutor(max_workers=workers) as pool:
-        models = list(pool.map(lambda c: _profile_scan(exps, c.model, c.evals < CHEAP_RUNS),
-                               scan))
+        models = list(pool.map(lambda c: _profile_scan(exps, c.model, True), cheap))
+        if dear and (not models or min(pooled(exps, "fit", mdl, weighted=True)[0]
+                                       for mdl in models) ** 2 >= 1.5 * floor2):
+            models += list(pool.map(lambda c: _profile_scan(exps, c.model, False), dear))
     models.sort(key=lambda mdl: pooled(exps, "fit", mdl, weighted=True)[0])
     refined = [joint_refine(exps, mdl, check=False) for mdl in models[:2]]
     refined = [r if pooled(exps, "fit", r, weighted=True)[0]
@@ -359,6 +415,33 @@ def _profile_scan(exps: list[Experiment], model: Effects, cheap: bool = False) -
         if err < best[0]:
             best = (err, cand)
     return best[1]
+
+
+def _rescan_alone(exps: list[Experiment], model: Effects) -> Effects:
+    """A lone effect's size over the dense grid, the best refined locally: the fair baseline
+    for a second effect whose pair scan also moves the first (the cost of an impact effect
+    has narrow holes, and a fit can stop beside one)."""
+    nuis = tuple(e for e in model if e.name in fx.NUISANCE)
+    (first,) = real_of(model)
+    size = _free(first)[0]
+    top = fx.bounds(first.name)[size][1]
+    best = (pooled(exps, "fit", model, weighted=True)[0], model)
+    for f in DENSE:
+        if abs(f - 1.0) < 0.02 or first.parameters[size] * f > top:
+            continue
+        cand = (*nuis, Effect(first.name, {**first.parameters, size: first.parameters[size] * f}))
+        err = pooled(exps, "fit", cand, weighted=True)[0]
+        if err < best[0]:
+            best = (err, cand)
+    if best[1] is model:
+        return model
+    refined = (*nuis, *joint_refine(exps, real_of(best[1]), nuis, check=False))
+    return min((best[1], refined), key=lambda m: pooled(exps, "fit", m, weighted=True)[0])
+
+
+def real_of(effects: Effects) -> Effects:
+    """The effects that are the machine's (not a nuisance of the measurement)."""
+    return tuple(e for e in effects if e.name not in fx.NUISANCE)
 
 
 def _screened(exps: list[Experiment], name: str, base: Effects) -> Effect:

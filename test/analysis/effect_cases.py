@@ -120,7 +120,7 @@ PAIRS = (("cam_backlash", "rocker_unbalance"), ("belt_stiffness_loss", "process_
 
 def draw_pair(k: int, rng: np.random.Generator) -> tuple[tuple[Effect, Effect], float]:
     """Pair k of PAIRS, drawn like single cases, at a repeating speed both can be judged at,
-    where the plant shows each of the two on top of the other."""
+    where the plant with both still repeats and shows each of the two on top of the other."""
     a, b = PAIRS[k % len(PAIRS)]
     lo = max(speed_range(a)[0], speed_range(b)[0])
     hi = min(speed_range(a)[1], speed_range(b)[1])
@@ -134,7 +134,10 @@ def draw_pair(k: int, rng: np.random.Generator) -> tuple[tuple[Effect, Effect], 
 def _shows_both(ea: Effect, eb: Effect, rpm: float, min_nrmse: float = 0.03) -> bool:
     from ked_twin.plant.plant import steady_cycle
 
-    both = steady_cycle(rpm, (ea, eb), n=720).a_t
+    sc = steady_cycle(rpm, (ea, eb), n=720)
+    if not sc.converged:  # the pair rattles the machine off any repeating cycle
+        return False
+    both = sc.a_t
     for one in (ea, eb):
         c = steady_cycle(rpm, (one,), n=720).a_t
         if float(np.sqrt(np.mean((both - c) ** 2)) / np.sqrt(np.mean(both**2))) < min_nrmse:

@@ -48,12 +48,6 @@ def test_effect_is_found_and_fitted(tmp_path, name):
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(not os.environ.get("KED_TWIN_KNOWN_FAILURES"),
-                    reason="a known failure (README), 50 s: KED_TWIN_KNOWN_FAILURES=1 runs it")
-@pytest.mark.xfail(strict=True, reason="open (README): the pair search names a backlash's "
-                   "unbalance where no single effect removes half of the error (S06), not "
-                   "where the backlash alone does; a rescan of the first effect with each "
-                   "second there also credited a spurious friction_increase to a lone backlash")
 def test_two_effects_at_once_are_both_found_and_fitted(tmp_path):
     """A play and the unbalance that rattles it, drawn from the seed (a worn machine rarely
     has one fault; the shared recordings' S06 is one such): both named, each parameter fitted,
