@@ -13,16 +13,18 @@ fi
 # mostly wait on DDS and the clock, the core's keep both cores busy (CI must stay under 20 min).
 # The slowest tests of each are printed.
 ros_log=$(mktemp)
+# The shared recordings' analyses (5 minutes) run in the nodes' lane, after its tests, to even
+# the two out.
 ROS_DOMAIN_ID=$(( ROS_DOMAIN_ID + 1 )) .venv/bin/python -m pytest -q --durations=8 \
-  test/nodes test/test_package.py > "$ros_log" 2>&1 &
+  test/nodes test/test_package.py test/analysis/test_shared_recordings.py > "$ros_log" 2>&1 &
 ros_pid=$!
 trap 'kill "$ros_pid" 2>/dev/null || true' INT TERM
 core_rc=0
 .venv/bin/python -m pytest -q --durations=12 --ignore=test/nodes --ignore=test/test_package.py \
-  || core_rc=$?
+  --ignore=test/analysis/test_shared_recordings.py || core_rc=$?
 ros_rc=0
 wait "$ros_pid" || ros_rc=$?
-echo "== the nodes' tests (test/nodes, test/test_package.py), run beside the core's:"
+echo "== the nodes' tests (test/nodes, test/test_package.py) and the shared recordings', run beside the core's:"
 cat "$ros_log"
 rm -f "$ros_log"
 echo "== core: exit $core_rc; nodes: exit $ros_rc"

@@ -157,7 +157,6 @@ def _phase_pair(ev, target, make, probe: float, size_hi: float) -> tuple[float, 
     return float(min(math.hypot(u, w), size_hi)), float(math.atan2(w, u) % TWO_PI), err
 
 
-
 def fit_ripple(ev: FitView, target: np.ndarray) -> dict[str, float]:
     amp_hi = bounds("input_speed_ripple")["amplitude"][1]
     o_lo, o_hi = (round(v) for v in bounds("input_speed_ripple")["order"])

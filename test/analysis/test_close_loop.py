@@ -16,7 +16,7 @@ from ked_twin.plant.bagio import write_bag
 from ked_twin.plant.plant import PlantConfig, simulate
 from ked_twin.plant.spec import load as load_plant
 
-from .effect_cases import PAIRS, draw_case, draw_pair, parameters_off
+from .effect_cases import draw_case, parameters_off
 
 # parameters and speeds are drawn from it (the shipped bags use others); KED_TWIN_SEED picks
 # another, bench/identification_rates.py gives the pass rate over several
@@ -49,13 +49,15 @@ def test_effect_is_found_and_fitted(tmp_path, name):
 
 @pytest.mark.slow
 def test_two_effects_at_once_are_both_found_and_fitted(tmp_path):
-    """A play and the unbalance that rattles it, drawn from the seed (a worn machine rarely
-    has one fault; the shared recordings' S06 is one such): both named, each parameter fitted,
-    the error at the floor. bench/identification_rates.py --pairs runs every pair of PAIRS."""
-    rng = np.random.default_rng(SEED * 1000 + PAIRS.index(("cam_backlash", "rocker_unbalance")))
-    effects, rpm = draw_pair(PAIRS.index(("cam_backlash", "rocker_unbalance")), rng)
-    rec = simulate(PlantConfig(rpm=rpm, cycles=10, noise_rel=0.003,
-                               seed=int(rng.integers(1_000_000))), list(effects))
+    """A play and the unbalance that rattles it (a worn machine rarely has one fault), where
+    the play alone removes more than half of the error (the shared recordings' S06 is the case
+    where nothing alone does): the case bench/identification_rates.py --pairs drew for seed 1.
+    Fitted alone the backlash took 0.00144 and left 0.36, and the unbalance, which does nothing
+    alone, was never tried on top of it; now both are named, each parameter fitted, the error
+    at the floor. That bench runs every pair of PAIRS over seeds."""
+    effects = (Effect("cam_backlash", {"g3": 0.00213}),
+               Effect("rocker_unbalance", {"torque": 1.26, "phase": 1.28}))
+    rec = simulate(PlantConfig(rpm=257.8, cycles=10, noise_rel=0.003, seed=258), list(effects))
     r = run(tmp_path, rec)
     found = {e["name"]: e for e in r["effects"]}
     assert sorted(found) == sorted(e.name for e in effects), (effects, r["effects"])
@@ -257,3 +259,25 @@ def test_bad_input_exit_2(tmp_path, case):
     assert p.returncode == 2
     assert len(p.stderr.strip().splitlines()) == 1 and "Traceback" not in p.stderr
     assert not (tmp_path / "r.json").exists()
+
+
+def test_a_narrow_bump_with_more_friction_is_a_bump_and_the_friction_said(tmp_path):
+    """An 11 deg cam bump at 369 rpm under a friction increase (a pair drawn by seed 2): the
+    profile's screen at 5 deg steps and one width took it for a dent 7 deg on (height -0.00196,
+    error after 0.11), and later rounds tried only the first round's best four, where the
+    friction increase, which does nothing alone, never was. Now the bump is found, and the
+    friction is named, or said to be as good as what is named instead, or what the bump
+    leaves is within the floor (the friction's share is about the floor's size: with 10 cycles
+    of another noise seed the bump alone left 0.019 against 0.0156, and the friction came next,
+    tied with a flywheel 0.3 % lighter)."""
+    bump = Effect("cam_profile_error", {"height": 0.00186, "center_deg": 297.0, "width_deg": 11.5})
+    friction = Effect("friction_increase", {"Mf2": 3.53})
+    rec = simulate(PlantConfig(rpm=369.3, cycles=8, noise_rel=0.003, seed=369), [bump, friction])
+    r = run(tmp_path, rec)
+    found = {e["name"]: e for e in r["effects"]}
+    assert r["effects"][0]["name"] == "cam_profile_error", r["effects"]
+    assert not parameters_off(bump, found["cam_profile_error"]), found["cam_profile_error"]
+    said = {n for e in r["effects"] for n in [e["name"], *e["ambiguous_with"]]}
+    assert "friction_increase" in said or "within the floor" in r["reason"], (r["effects"],
+                                                                             r["reason"])
+    assert r["error_after"]["nrmse"] < 0.02, r["error_after"]
