@@ -36,6 +36,7 @@ class RecorderNode(Node):
         self.writer = Writer(path, version=9, storage_plugin=plugin)
         self.writer.open()
         self.count = 0
+        self.counts: dict[str, int] = {}  # per topic, as written
         for topic, typ in topics.items():
             conn = self.writer.add_connection(self.resolve_topic_name(topic), typ, typestore=ts)
             # best effort matches reliable and best-effort publishers alike (the twin's
@@ -48,6 +49,7 @@ class RecorderNode(Node):
     def _write(self, conn, raw: bytes) -> None:
         self.writer.write(conn, self.get_clock().now().nanoseconds, raw)
         self.count += 1
+        self.counts[conn.topic] = self.counts.get(conn.topic, 0) + 1
 
     def destroy_node(self) -> None:
         self.writer.close()

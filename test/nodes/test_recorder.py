@@ -27,7 +27,8 @@ def test_records_the_twin(tmp_path):
     with ros_context():
         sim, rec = SimNode(), RecorderNode(str(out), DEFAULT_TOPICS)
         with spinning(sim, rec):
-            wait_for(lambda: sim.cycles_published >= 2 and rec.count > 2000, 30,
+            # the recorder's own counts: a cycle the sim has published can still be in flight
+            wait_for(lambda: rec.counts.get("/twin/cycle", 0) >= 2 and rec.count > 2000, 30,
                      "two simulated cycles recorded")
     with AnyReader([out], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as r:
         counts = {c.topic: c.msgcount for c in r.connections}
