@@ -391,14 +391,9 @@ def _profile_scan(exps: list[Experiment], model: Effects, cheap: bool = False) -
     if len(real) != 2:
         return model
     first, second = real
-    size = _free(first)[0]
-    top = fx.bounds(first.name)[size][1]
     best: tuple[float, Effects] = (pooled(exps, "fit", model, weighted=True)[0], model)
     scored: list[tuple[float, Effects]] = []
-    for f in DENSE if cheap else COARSE:
-        if abs(f - 1.0) < 0.02 or first.parameters[size] * f > top:
-            continue
-        scaled = Effect(first.name, {**first.parameters, size: first.parameters[size] * f})
+    for scaled in _resized(first, DENSE if cheap else COARSE):
         under = (*nuis, scaled)
         cand: Effects
         if cheap and second.name in SCREENS:
@@ -417,19 +412,24 @@ def _profile_scan(exps: list[Experiment], model: Effects, cheap: bool = False) -
     return best[1]
 
 
+def _resized(e: Effect, factors: tuple[float, ...]) -> list[Effect]:
+    """e with its size (first continuous parameter) times each factor, within its bound; the
+    factor 1 (e itself) left out."""
+    size = _free(e)[0]
+    top = fx.bounds(e.name)[size][1]
+    return [Effect(e.name, {**e.parameters, size: e.parameters[size] * f}) for f in factors
+            if abs(f - 1.0) >= 0.02 and e.parameters[size] * f <= top]
+
+
 def _rescan_alone(exps: list[Experiment], model: Effects) -> Effects:
     """A lone effect's size over the dense grid, the best refined locally: the fair baseline
     for a second effect whose pair scan also moves the first (the cost of an impact effect
     has narrow holes, and a fit can stop beside one)."""
     nuis = tuple(e for e in model if e.name in fx.NUISANCE)
     (first,) = real_of(model)
-    size = _free(first)[0]
-    top = fx.bounds(first.name)[size][1]
     best = (pooled(exps, "fit", model, weighted=True)[0], model)
-    for f in DENSE:
-        if abs(f - 1.0) < 0.02 or first.parameters[size] * f > top:
-            continue
-        cand = (*nuis, Effect(first.name, {**first.parameters, size: first.parameters[size] * f}))
+    for scaled in _resized(first, DENSE):
+        cand = (*nuis, scaled)
         err = pooled(exps, "fit", cand, weighted=True)[0]
         if err < best[0]:
             best = (err, cand)
