@@ -159,6 +159,25 @@ def in_window(p: np.ndarray, a2: float) -> bool:
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def window_share(p: np.ndarray, a2: float, step: float) -> float:
+    """Share of the camshaft's step from a2 by step (rad) inside the process-load window: an
+    edge acts inside the step it falls in, so the response moves smoothly with the window
+    (a fit's gradient sees it) instead of by whole steps."""
+    if p[PL_T] == 0.0:
+        return 0.0
+    if step <= 0.0:
+        return 1.0 if in_window(p, a2) else 0.0
+    a = a2 % TWO_PI
+    lo, hi = p[PL_FROM], p[PL_TO]
+    if hi < lo:
+        hi += TWO_PI
+    inside = 0.0
+    for k in range(-1, 2):
+        inside += max(0.0, min(a + step, hi + k * TWO_PI) - max(a, lo + k * TWO_PI))
+    return min(inside / step, 1.0)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def smooth_forces(p: np.ndarray, tab: np.ndarray, t: float, a1: float, a2: float, b3: float,
                   g4: float, g5: float, v1: float, v2: float, v3: float, v4: float,
                   v5: float) -> tuple[float, ...]:

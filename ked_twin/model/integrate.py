@@ -29,7 +29,7 @@ import numpy as np
 from numba import njit, prange
 
 from . import dynamics as d
-from .dynamics import cam_eval, in_window, input_motion, smooth_forces
+from .dynamics import cam_eval, input_motion, smooth_forces, window_share
 from .machine import Machine
 
 STEPS_PER_PERIOD = 10  # steps per period of the highest natural frequency (see README)
@@ -248,8 +248,8 @@ def _coupled_friction(p, dt, da0, gap1, gap2, gap4, window, rigid, v, J, Jinv, v
     if gap4 and p[d.MFB4] > 0.0:
         nc = _add_contact(contacts, nc, 2, 2, p[d.TAUB], 3, -1.0, r4, p[d.MFB4] * dt,
                           last[2] if creep else 0.0, Jinv)
-    if window:
-        nc = _add_contact(contacts, nc, 3, 4, 1.0, -1, 0.0, 0.0, p[d.PL_T] * dt,
+    if window > 0.0:
+        nc = _add_contact(contacts, nc, 3, 4, 1.0, -1, 0.0, 0.0, p[d.PL_T] * dt * window,
                           last[3] if creep else 0.0, Jinv)
     if nc == 0:
         for k in range(8):
@@ -320,8 +320,8 @@ def _run(p, tab, q, v, t0, dt, n_steps, stride, out):
         u3 = _creep(w3, b3f, vs_)
         u4 = _creep(w4, b4, vs_)
         u5 = w5
-        window = has_window and in_window(p, x2)
-        if gap1 or gap2 or gap4 or window:
+        window = window_share(p, x2, dt * u2) if has_window else 0.0
+        if gap1 or gap2 or gap4 or window > 0.0:
             vfree[0], vfree[1], vfree[2], vfree[3], vfree[4] = w1, w2, w3, w4, w5
             vv[0], vv[1], vv[2], vv[3], vv[4] = u1, u2, u3, u4, u5
             if _coupled_friction(p, dt, da0, gap1, gap2, gap4, window, rigid, vv, J, Jinv, vfree,
@@ -477,11 +477,33 @@ def _cycle_map(sim: Sim, x: np.ndarray, n: int) -> np.ndarray:
     return sim.state()
 
 
+_PERTURB = np.array([1e-7] * 5 + [1e-5] * 5)  # rad, rad/s: the Jacobian's finite differences
+
+
+def _jacobian(sim: Sim, n: int, x: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """d(map(x) - x)/dx from ten perturbed cycles run side by side; r = map(x) - x."""
+    Xp = x[None, :] + np.diag(_PERTURB)
+    mapped = _run_batch(np.tile(sim.p, (10, 1)), sim.tab, Xp.copy(), 0.0, sim.dt, n)
+    return ((mapped - shift_per_cycle() - Xp) - r[None, :]).T / _PERTURB[None, :]
+
+
+def cycle_jacobian(m: Machine, rpm: float, x: np.ndarray, p: np.ndarray | None = None,
+                   tab: np.ndarray | None = None,
+                   steps_per_period: float = STEPS_PER_PERIOD) -> np.ndarray:
+    """The cycle map's Jacobian minus I at the cycle-start state x (for steady_state's
+    `jacobian`: the fits near one orbit share it)."""
+    sim = make_sim(m, rpm, p, tab, steps_per_period)
+    n = round(sim.period / sim.dt)
+    x = np.asarray(x, dtype=float)
+    return _jacobian(sim, n, x, _cycle_map(sim, x, n) - shift_per_cycle() - x)
+
+
 def steady_state(m: Machine, rpm: float, p: np.ndarray | None = None,
                  tab: np.ndarray | None = None, tol: float = 1e-2, newton_tol: float = 1e-3,
                  warmup_cycles: int = 4, x0: np.ndarray | None = None,
                  max_newton: int = 12, check_cycles: int = 6,
-                 steps_per_period: float = STEPS_PER_PERIOD, multiple_of: int = 1) -> SteadyState:
+                 steps_per_period: float = STEPS_PER_PERIOD, multiple_of: int = 1,
+                 jacobian: np.ndarray | None = None) -> SteadyState:
     """Find the periodic state by shooting (Newton on the one-cycle map), then verify it.
 
     The low modes are almost undamped, so waiting for the transient costs tens of seconds of
@@ -497,6 +519,10 @@ def steady_state(m: Machine, rpm: float, p: np.ndarray | None = None,
     closes in, accepts a step that halves that residual, and takes one step uphill where the
     line search fails (far from the orbit the creep direction is nearly neutral and Newton's
     first step overshoots; the next comes back).
+    jacobian: the cycle map's Jacobian minus I near x0 (cycle_jacobian; a fit passes its
+    branch's): Newton steps start from it, updated by Broyden, and ten perturbed cycles compute
+    a fresh one only where a step with it does not help. A cycle's check reuses the two cycles
+    the last step already ran.
     """
     sim = make_sim(m, rpm, p, tab, steps_per_period, multiple_of)
     n = round(sim.period / sim.dt)
@@ -504,70 +530,86 @@ def steady_state(m: Machine, rpm: float, p: np.ndarray | None = None,
     x = sim.state() if x0 is None else np.array(x0, dtype=float)
     for _ in range(warmup_cycles if x0 is None else 0):
         x = _cycle_map(sim, x, n) - shift
-    scale = np.array([1e-7] * 5 + [1e-5] * 5)
     mult = np.full(10, np.nan)
 
-    def change_from(x: np.ndarray) -> tuple[float, np.ndarray]:
+    def change_from(x: np.ndarray) -> tuple[float, np.ndarray, tuple]:
+        """(cycle change, the state one cycle on, (both cycles, the state after them))."""
         sim.set_state(x, 0.0)
-        a = sim.run(n, 1)[:, C["ddgamma5"]]
+        a = sim.run(n, 1)
         xn = sim.state() - shift
         sim.set_state(xn, 0.0)
-        return cycle_change(sim.run(n, 1)[:, C["ddgamma5"]], a), xn
+        b = sim.run(n, 1)
+        ran = ([a, b], sim.state() - shift)
+        return cycle_change(b[:, C["ddgamma5"]], a[:, C["ddgamma5"]]), xn, ran
 
     def residual(x: np.ndarray, xn: np.ndarray) -> float:
         return float(np.max(np.abs(xn - x) / RESIDUAL_SCALE))
 
-    best, x_next = change_from(x)
+    best, x_next, ran = change_from(x)
     res = residual(x, x_next)
-    kept = (res, x.copy(), best, x_next)
+    kept = (res, x.copy(), best, x_next, ran)
     uphill = 1
+    Jm = None if jacobian is None else np.array(jacobian, dtype=float)
+    fresh = False  # Jm was computed at the current x (not carried over or updated)
     # whether the state's residual still halves with each step; a warm start (a fit, from the
     # branch's orbit) is taken as settled once its cycles repeat
     creep = sim.p[d.VS] > 0.0
     improving = creep and x0 is None
-    for _ in range(max_newton):
+    newton = 0
+    while newton < max_newton:
         # done when cycles repeat and the state does too, or has stopped closing in (the
         # scheme's own cycle-to-cycle jitter); cycles alone can repeat while a belt creeps
         if best < newton_tol and (res < 1.0 or not improving):
             break
         r = x_next - x
-        Xp = x[None, :] + np.diag(scale)
-        mapped = _run_batch(np.tile(sim.p, (10, 1)), sim.tab, Xp.copy(), 0.0, sim.dt, n)
-        Jm = ((mapped - shift - Xp) - r[None, :]).T / scale[None, :]
+        if Jm is None:
+            Jm, fresh = _jacobian(sim, n, x, r), True
         mult = np.linalg.eigvals(Jm + np.eye(10))
         dx = np.linalg.lstsq(Jm, -r, rcond=1e-10)[0]
         # the map is only piecewise smooth (stick-slip, backlash): damp the step until it helps,
         # the cycle's acceleration or the state's own residual (a belt creeping onto its flank
         # moves the state a long way before the cycle settles)
         lam = 1.0
-        while lam > 0.05:
-            ch, xn = change_from(x + lam * dx)
+        # a carried-over Jacobian gets one full step and one half: if neither helps it is
+        # wrong here, and a fresh one is cheaper than the rest of the line search
+        while lam > (0.05 if fresh else 0.3):
+            ch, xn, rn_ran = change_from(x + lam * dx)
             rn = residual(x + lam * dx, xn)
             if ch < best or (creep and rn < 0.5 * res):
                 improving = creep and rn < 0.5 * res
-                x, best, x_next, res = x + lam * dx, ch, xn, rn
+                s_ = lam * dx
+                if jacobian is None:  # a fresh Jacobian at every step
+                    Jm = None
+                else:  # Broyden: what the step taught about the map, for the next step
+                    Jm = Jm + np.outer((xn - x - s_) - r - Jm @ s_, s_) / float(s_ @ s_)
+                fresh = False
+                x, best, x_next, res, ran = x + s_, ch, xn, rn, rn_ran
                 break
             lam *= 0.5
         else:
+            if not fresh:  # a carried-over Jacobian misled the step: compute one here
+                Jm = None
+                continue
             if uphill == 0 or not creep:
                 break
             # one full step uphill: where a belt is carried inside its backlash by friction,
             # the cycle map is nearly neutral far from the orbit and Newton's first step
             # overshoots; the next comes back onto the orbit
             uphill -= 1
-            ch, xn = change_from(x + dx)
+            ch, xn, ran = change_from(x + dx)
             x, best, x_next, res = x + dx, ch, xn, residual(x + dx, xn)
+            Jm, fresh = None, False
             improving = True
+        newton += 1
         if res < kept[0]:
-            kept = (res, x.copy(), best, x_next)
+            kept = (res, x.copy(), best, x_next, ran)
     if creep and uphill == 0 and res > kept[0]:  # the uphill step never came back
-        res, x, best, x_next = kept
+        res, x, best, x_next, ran = kept
     x0 = x.copy()
-    sim.set_state(x, 0.0)
-    cycles = []
-    for _ in range(max(check_cycles, 2)):
-        rec = sim.run(n, 1)
-        cycles.append(rec)
+    cycles = list(ran[0])  # the check's first two cycles from x: the last step ran them
+    sim.set_state(ran[1], 0.0)
+    for _ in range(max(check_cycles, 2) - 2):
+        cycles.append(sim.run(n, 1))
         sim.set_state(sim.state() - shift, 0.0)
     acc = [c[:, C["ddgamma5"]] for c in cycles]
     change = max(cycle_change(acc[i], acc[i - 1]) for i in range(1, len(acc)))
