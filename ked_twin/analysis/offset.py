@@ -3,7 +3,8 @@
 A once-per-revolution sensor is mounted to a tolerance; a pulse a degree late shifts the whole
 measured cycle against the twin's and looks like an effect. The offset is a nuisance parameter
 of every fit: found by matching the measured mean cycle to the twin's cycle seen from a pulse
-at every whole degree, then refined, with its standard uncertainty. Angles in rad.
+at every instant of its grid (one correlation), the best few exactly, then refined, with its
+standard uncertainty. Angles in rad.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 
 TWO_PI = 2.0 * math.pi
+COARSE_KEEP = 4  # distinct coarse minima (5 deg apart) costed exactly
 
 
 def estimate(model_at: Callable[[float], np.ndarray], target: np.ndarray,
@@ -26,13 +28,21 @@ def estimate(model_at: Callable[[float], np.ndarray], target: np.ndarray,
         return float(np.sum((model_at(phi) - target) ** 2))
 
     centre = 0.0 if around is None else around
-    coarse = centre + np.radians(np.arange(-math.degrees(width), math.degrees(width), 1.0))
-    costs = [cost(p) for p in coarse]
-    i = int(np.argmin(costs))
+    # coarse: a pulse d rad later sees the cycle d / 2 pi of a cycle later, nearly a circular
+    # shift of the cycle seen from the centre (the camshaft's speed hardly varies), so every
+    # shift on the grid is costed at once; the best few are costed exactly, and the search is
+    # redone from the best within a few degrees, where the shift is closer still
+    best_phi, best_cost = centre, cost(centre)
+    for w in (width, math.radians(5.0)):
+        for p in (centre + c for c in _shifts(model_at(centre), target, w)):
+            c = cost(p)
+            if c < best_cost:
+                best_phi, best_cost = p, c
+        centre = best_phi
     h = math.radians(1.0)
-    r = minimize_scalar(cost, bounds=(coarse[i] - h, coarse[i] + h), method="bounded",
+    r = minimize_scalar(cost, bounds=(centre - h, centre + h), method="bounded",
                         options={"xatol": 1e-5})
-    phi = float(r.x) if r.fun <= costs[i] else float(coarse[i])
+    phi = float(r.x) if r.fun <= best_cost else centre
     best = cost(phi)
     d = math.radians(0.05)
     J = (model_at(phi + d) - model_at(phi - d)) / (2 * d)
@@ -40,6 +50,23 @@ def estimate(model_at: Callable[[float], np.ndarray], target: np.ndarray,
     s2 = float(np.mean(res**2)) * correlation_length(res)
     u = math.sqrt(s2 / max(float(np.sum(J**2)), 1e-300))
     return (phi + math.pi) % TWO_PI - math.pi, u, best
+
+
+def _shifts(base: np.ndarray, target: np.ndarray, width: float) -> list[float]:
+    """The best few circular shifts (rad, within width, 5 deg apart) of base onto target."""
+    n = base.size
+    k = np.arange(n)
+    k[k > n // 2] -= n
+    d_phi = TWO_PI * k / n
+    xc = np.fft.irfft(np.fft.rfft(base) * np.conj(np.fft.rfft(target)), n)
+    approx = np.where(np.abs(d_phi) <= width, -xc, np.inf)
+    out: list[float] = []
+    for j in np.argsort(approx):
+        if not np.isfinite(approx[j]) or len(out) == COARSE_KEEP:
+            break
+        if all(abs(math.remainder(d_phi[j] - c, TWO_PI)) > math.radians(5.0) for c in out):
+            out.append(float(d_phi[j]))
+    return out
 
 
 def correlation_length(r: np.ndarray) -> float:
