@@ -200,14 +200,25 @@ def fit_unbalance(ev: FitView, target: np.ndarray) -> dict[str, float]:
     moved = (abs(q["torque"] - t) > NONLINEAR_MOVE * max(t, 1e-9)
              or abs(math.remainder(q["phase"] - ph, TWO_PI)) > math.radians(20.0))
     if moved and cost(q) < 0.5 * float(np.sum((target - ev.nominal) ** 2)):
-        found = [q] + [from_(min(f * q["torque"], t_hi), ph0)
-                       for ph0 in (ph, q["phase"]) for f in NONLINEAR_STARTS]
-        q = min(found, key=cost)
+        # a plain unbalance is only nonlinear (every start lands on one optimum): done once
+        # two starts in a row come back to the best without bettering it
+        same = 0
+        for f, ph0 in NONLINEAR_STARTS:
+            r = from_(min(f * q["torque"], t_hi), (ph, q["phase"])[ph0])
+            back = (abs(r["torque"] - q["torque"]) <= 0.03 * q["torque"]
+                    and abs(math.remainder(r["phase"] - q["phase"], TWO_PI)) <= 0.05)
+            same = same + 1 if back else 0
+            if cost(r) < cost(q):
+                q = r
+            if same == 2:
+                break
     return q
 
 
-NONLINEAR_MOVE = 0.3                      # a refinement this far from the linear fit ...
-NONLINEAR_STARTS = (0.75, 1.25, 1.6, 2.0)  # ... is redone from these sizes (x its torque)
+NONLINEAR_MOVE = 0.3  # a refinement this far from the linear fit is redone from sizes (x its
+#                       torque) at the linear fit's phase (0) and the refinement's (1)
+NONLINEAR_STARTS = ((1.6, 1), (1.25, 0), (2.0, 1), (0.75, 0), (1.6, 0), (1.25, 1), (2.0, 0),
+                    (0.75, 1))
 
 
 def screen_unbalance(ev: FitView, target: np.ndarray) -> dict[str, float]:
