@@ -19,7 +19,7 @@ import numpy as np
 from ..model import effects as fx
 from ..model.branches import Branch, find_branches, transient
 from ..model.effects import Effect, Effects
-from ..model.integrate import C, SteadyState, steady_state
+from ..model.integrate import C, SteadyState, cycle_jacobian, steady_state
 from ..model.machine import Machine
 from .compare import align_to_tacho
 
@@ -62,21 +62,24 @@ class Evaluator:
 
     def __init__(self, m: Machine, rpm: float, n: int, branch: Branch | None = None,
                  offset: float = 0.0, branches: list[Branch] | None = None,
-                 lowpass: int | None = None):
+                 lowpass: int | None = None, steps: int = STEPS):
         self.m, self.rpm, self.n, self.offset = m, rpm, n, offset
-        self.lowpass = lowpass
+        self.lowpass, self.steps = lowpass, steps
         self.own: Effects = fx.from_machine(m)
         if branch is None:
             m0, p, nodes = fx.apply(m, rpm, self.own)
-            branches = branches or find_branches(m0, rpm, p, nodes, spp=STEPS)
+            branches = branches or find_branches(m0, rpm, p, nodes, spp=steps)
             branch = branches[0]
         self.branches = branches or [branch]
         self.branch = branch
         self.x0 = branch.x0
+        self._jac: np.ndarray | None = None  # the cycle map's at the branch (shared by fits)
+        self._finer: Evaluator | None = None
         self.evals = 0
         self._cache: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._columns: dict[tuple, np.ndarray] = {}
-        self._rows: dict[tuple, np.ndarray] = {(): branch.steady.cycle}
+        # branches are found at STEPS: at another step the branch's cycle is solved again
+        self._rows: dict[tuple, np.ndarray] = {(): branch.steady.cycle} if steps == STEPS else {}
         self.set_offset(offset)
 
     # the branch's own cycle: the nominal of this evaluator
@@ -112,14 +115,35 @@ class Evaluator:
         else:
             m2, p, nodes = fx.apply(self.m, self.rpm, self.own + dyn)
             ss = steady_state(m2, self.rpm, p=p, tab=nodes, x0=self.x0, max_newton=6,
-                              check_cycles=2, steps_per_period=STEPS)
+                              check_cycles=2, steps_per_period=self.steps,
+                              jacobian=self.jacobian())
             if ss.change > max(5e-3, 3 * self.nominal_change):
-                ss = _better(ss, m2, self.rpm, p, nodes, self.x0)
+                ss = _better(ss, m2, self.rpm, p, nodes, self.x0, self.steps)
             out = ss.cycle
         if len(self._rows) > 4096:
             self._rows = {(): self._rows[()]}
         self._rows[key] = out
         return out
+
+    def finer(self) -> Evaluator:
+        """This evaluator at twice the integration steps, on the same branch and tachometer: how
+        far the twin's answer moves with its own step is a floor under how well it can match
+        an independent machine (a few per mille; a few percent where impacts rattle)."""
+        if self._finer is None:
+            self._finer = Evaluator(self.m, self.rpm, self.n, branch=self.branch,
+                                    branches=self.branches, offset=self.offset,
+                                    lowpass=self.lowpass, steps=2 * self.steps)
+        if self._finer.offset != self.offset:
+            self._finer.set_offset(self.offset)
+        return self._finer
+
+    def jacobian(self) -> np.ndarray:
+        """The branch's cycle-map Jacobian (minus I), computed once: every fit's shooting
+        starts from it, as a fit's machine is a small change of the branch's."""
+        if self._jac is None:
+            m0, p, nodes = fx.apply(self.m, self.rpm, self.own)
+            self._jac = cycle_jacobian(m0, self.rpm, self.x0, p, nodes, self.steps)
+        return self._jac
 
     def predict_all(self, effects: Effects) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(a_t / R_a, gamma5, cam angle) on the grid with the effects added."""
@@ -156,12 +180,12 @@ class Evaluator:
         return hit
 
 
-def _better(ss: SteadyState, m: Machine, rpm: float, p, nodes, x0) -> SteadyState:
+def _better(ss: SteadyState, m: Machine, rpm: float, p, nodes, x0, steps: int) -> SteadyState:
     """Far from the branch's orbit after a warm start: let the machine settle from there first
     (a parameter change, as continuation), never from rest (which may land on another branch)."""
-    x = transient(m, rpm, x0, 20.0, p, nodes, STEPS)
+    x = transient(m, rpm, x0, 20.0, p, nodes, steps)
     ss2 = steady_state(m, rpm, p=p, tab=nodes, x0=x, max_newton=8, check_cycles=2,
-                       steps_per_period=STEPS)
+                       steps_per_period=steps)
     return ss2 if ss2.change < ss.change else ss
 
 

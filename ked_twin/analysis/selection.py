@@ -9,7 +9,10 @@ single effect does but one removes a fifth, pairs of effects are tried (a worn m
 has one fault), and so they are where the first removes half but not nine tenths (a play fitted
 without the unbalance that rattles it takes a wrong size, and what it rattles against does not
 help alone). At most three; then every parameter is refined jointly. Where the machine does
-not repeat its cycle at the recorded speed, no effect is blamed for the spread.
+not repeat its cycle at the recorded speed, no effect is blamed for the spread. Once effects
+are taken, the floor for the next grows by what they add to the twin's own step sensitivity
+(its answer at twice the integration steps): a play's impacts make the twin's cycle a few
+percent uncertain against any other machine, and a next effect must not be fitted to that.
 """
 
 from __future__ import annotations
@@ -172,7 +175,16 @@ class Selection:
     uncertainty: list[dict[str, float]] = field(default_factory=list)
 
 
+# the fitters from the dearest (model runs and seconds, measured): started first, so that the
+# two workers finish together
+DEAREST_FIRST = ("process_load", "rocker_unbalance", "input_speed_ripple", "cam_profile_error",
+                 "belt_meshing", "flywheel_change", "friction_increase", "cam_backlash",
+                 "belt_stiffness_loss")
+
+
 def _fit_all(exps, names, base, say, workers) -> list[Candidate]:
+    rank = {n: i for i, n in enumerate(DEAREST_FIRST)}
+    names = sorted(names, key=lambda n: rank.get(n, len(rank)))
     with ThreadPoolExecutor(max_workers=workers) as pool:
         out = list(pool.map(lambda n: fit_candidate(exps, n, base), names))
     for c in out:
@@ -199,10 +211,18 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
     reason = ""
     partial = False  # the first effect removed less than WELL_SHARE of the excess
     ties: dict[str, list[str]] = {}  # per effect taken: the candidates as good in its round
+    floor2_0 = floor2
     while sum(e.name not in fx.NUISANCE for e in chosen) < MAX_EFFECTS:
+        if real_of(chosen):  # what the effects taken add to the twin's own floor
+            floor2 = floor2_0 + step_floor2(exps, chosen)
+            say(f"  floor with {' + '.join(e.name for e in real_of(chosen))}: "
+                f"{math.sqrt(floor2):.4f} (the twin's own step sensitivity with them)")
         if cur**2 < 1.5 * floor2:
-            reason = (f"the remaining error ({cur:.4f}) is within the floor ({floor:.4f}): "
-                      "nothing left to explain")
+            why = "" if floor2 == floor2_0 else (
+                f", {math.sqrt(floor2 - floor2_0):.4f} of it the twin's own step sensitivity "
+                f"with {' + '.join(e.name for e in real_of(chosen))}")
+            reason = (f"the remaining error ({cur:.4f}) is within the floor "
+                      f"({math.sqrt(floor2):.4f}{why}): nothing left to explain")
             break
         names = [n for n in candidates if n not in {e.name for e in chosen}]
         if not names:
@@ -271,6 +291,18 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
     sel.ambiguous = list(dict.fromkeys(n for t in sel.ties for n in t))
     sel.uncertainty = uncertainties(exps, sel.effects)
     return sel
+
+
+def step_floor2(exps: list[Experiment], effects: Effects) -> float:
+    """Mean square (relative to the select cycles', as pooled) that the effects add to how far
+    the twin's answer moves at twice its integration steps, over the nominal twin's own."""
+    num = den = 0.0
+    for e in exps:
+        fine, w = e.ev.finer(), 1.0 / e.scale**2
+        moved = [float(np.sum((fine.predict(x) - e.ev.predict(x)) ** 2)) for x in ((), effects)]
+        num += w * (moved[1] - moved[0]) * e.select.shape[0]
+        den += w * float(np.sum(e.select**2))
+    return max(num / den, 0.0)
 
 
 def _later_share(c: Candidate, first: list[Candidate]) -> float:
