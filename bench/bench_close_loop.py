@@ -4,14 +4,14 @@
 
 Single effects at 160, 250 and 124.7 rpm and two effects at 200 rpm; for each, the seconds of
 the whole analysis on 1 and on 2 worker threads (candidates fitted side by side), the model
-runs, and what the analysis found.
+runs, what the analysis found and its error on the held-out cycles, before and after.
 """
 
 from __future__ import annotations
 
 import time
 
-from ked_twin.analysis.pipeline import analyse
+from ked_twin.analysis.pipeline import analyse, errors
 from ked_twin.analysis.recording import make_recording
 from ked_twin.model.machine import nominal
 from ked_twin.plant.plant import PlantConfig, simulate
@@ -37,8 +37,10 @@ def main() -> None:
         runs = sum(e.ev.evals for e in a.experiments)
         found = " + ".join(e.name for e in a.selection.effects) or "none"
         recorded = " + ".join(e["name"] for e in effs) or "nominal"
-        print(f"{rpm:6.1f} rpm, recorded {recorded}: found {found}; {walls[1]:.1f} s on 1 "
-              f"worker, {walls[2]:.1f} s on 2 ({walls[1] / walls[2]:.2f}x); {runs} model runs")
+        err = errors(a)
+        print(f"{rpm:6.1f} rpm, recorded {recorded}: found {found} (NRMSE "
+              f"{err['before']['nrmse']:.3f} -> {err['after']['nrmse']:.3f}); {walls[1]:.1f} s "
+              f"on 1 worker, {walls[2]:.1f} s on 2 ({walls[1] / walls[2]:.2f}x); {runs} model runs")
 
 
 if __name__ == "__main__":
