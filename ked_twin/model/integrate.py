@@ -575,7 +575,9 @@ def steady_state(m: Machine, rpm: float, p: np.ndarray | None = None,
         while lam > (0.05 if fresh else 0.3):
             ch, xn, rn_ran = change_from(x + lam * dx)
             rn = residual(x + lam * dx, xn)
-            if ch < best or (creep and rn < 0.5 * res):
+            # a carried-over Jacobian must halve the change: a slow chord is worse than a
+            # fresh Jacobian
+            if ch < (1.0 if fresh else 0.5) * best or (creep and rn < 0.5 * res):
                 improving = creep and rn < 0.5 * res
                 s_ = lam * dx
                 if jacobian is None:  # a fresh Jacobian at every step

@@ -2,6 +2,7 @@
 
 import math
 
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -40,3 +41,37 @@ def test_cam_is_stiffer_on_the_rise_side(delta, ddelta):
     lo = cam_torque(-delta, -ddelta, 22346.0, 51498.0, 1.2e-4, 0.0)
     assert math.isclose(hi, 51498.0 * (delta + 1.2e-4 * ddelta), rel_tol=1e-12)
     assert math.isclose(lo, -22346.0 * (delta + 1.2e-4 * ddelta), rel_tol=1e-12)
+
+
+angle_ = st.floats(0.0, 2 * math.pi, exclude_max=True, allow_nan=False)
+
+
+def _window(lo: float, hi: float):
+    import numpy as np
+
+    from ked_twin.model import dynamics as d
+    p = np.zeros(d.NP)
+    p[d.PL_T], p[d.PL_FROM], p[d.PL_TO] = 1.0, lo, hi
+    return p
+
+
+@settings(max_examples=200, deadline=None)
+@given(angle_, angle_, st.integers(50, 2000), angle_)
+def test_window_share_tiles_the_window(lo, hi, n, phase):
+    """Steps tiling one turn carry exactly the window's width between them (an edge inside a
+    step counts its share), each share in [0, 1], whatever the window's wrap and the steps'
+    phase; a step wholly inside or outside is 1 or 0."""
+    from ked_twin.model.dynamics import window_share
+    p = _window(lo, hi)
+    h = 2 * math.pi / n
+    shares = [window_share(p, phase + k * h, h) for k in range(n)]
+    width = (hi - lo) % (2 * math.pi)
+    assert all(0.0 <= s <= 1.0 for s in shares)
+    assert math.isclose(sum(shares) * h, width, abs_tol=1e-9)
+    for k, s in enumerate(shares):
+        a = (phase + k * h - lo) % (2 * math.pi)  # the step's ends from the window's start
+        b = a + h
+        if b <= width:
+            assert s == pytest.approx(1.0, abs=1e-9)
+        elif a >= width and b <= 2 * math.pi:
+            assert s == pytest.approx(0.0, abs=1e-9)

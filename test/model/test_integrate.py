@@ -126,3 +126,27 @@ def test_model_md_map(rpm, repeats):
     assert best.periodic == repeats, (best.origin, best.change)
     if not repeats:
         assert best.change > 0.04
+
+
+def test_a_carried_jacobian_lands_on_the_fresh_solves_cycle():
+    """A fit's shooting starts from its branch's Jacobian: the machine with an unbalance from
+    the nominal orbit reaches the cycle a solve with fresh Jacobians reaches, and so does one
+    started from a Jacobian that is plainly wrong (a step with it does not help, and a fresh
+    one is computed)."""
+    from ked_twin.analysis.evaluation import STEPS
+    from ked_twin.model import effects as fx
+    from ked_twin.model.integrate import cycle_jacobian
+
+    rpm = 251.3
+    base = steady_state(M, rpm, steps_per_period=STEPS)
+    J = cycle_jacobian(M, rpm, base.x0, steps_per_period=STEPS)
+    m2, p, tab = fx.apply(M, rpm, (fx.Effect("rocker_unbalance", {"torque": 1.0, "phase": 2.0}),))
+    kw = dict(p=p, tab=tab, x0=base.x0, max_newton=6, check_cycles=2, steps_per_period=STEPS)
+    fresh = steady_state(m2, rpm, **kw)
+    acc = fresh.cycle[:, C["ddgamma5"]]
+    assert fresh.change < 2e-3  # the scheme's own cycle-to-cycle jitter is 1-2e-3 here
+    assert cycle_change(acc, base.cycle[:, C["ddgamma5"]]) > 0.02  # the unbalance shows
+    for jac in (J, 50.0 * np.eye(10)):
+        ss = steady_state(m2, rpm, jacobian=jac, **kw)
+        assert ss.change < 1e-3
+        assert cycle_change(ss.cycle[:, C["ddgamma5"]], acc) < 2e-3
