@@ -305,6 +305,13 @@ def fit_profile(ev: FitView, target: np.ndarray) -> dict[str, float]:
     q = refine(ev, target, "cam_profile_error", ["height", "center_deg", "width_deg"],
                [q["height"], c, w], [h_lo, c - 3, max(w_lo, w * 0.7)],
                [h_hi, c + 3, min(w_hi, w * 1.4)], {}, max_nfev=15)
+    # again in a range about the result: refine's difference steps are a share of each range,
+    # and 1 % of the height's whole bound is 8 % of a 0.0012 bump (it stopped 2 % short)
+    c, w, h = q["center_deg"], q["width_deg"], q["height"]
+    hr = sorted((max(h_lo, min(h_hi, 0.7 * h)), max(h_lo, min(h_hi, 1.3 * h))))
+    q = refine(ev, target, "cam_profile_error", ["height", "center_deg", "width_deg"],
+               [h, c, w], [hr[0], c - 1, max(w_lo, w * 0.9)],
+               [hr[1], c + 1, min(w_hi, w * 1.1)], {}, max_nfev=8)
     q["center_deg"] %= 360.0
     return q
 
