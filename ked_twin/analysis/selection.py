@@ -275,6 +275,12 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
             chosen, cur = pair.model, pair.select_nrmse
             reason = (f"{' + '.join(e.name for e in chosen)} remove {100 * gain2 / excess:.0f} "
                       "% of the error above the floor")
+        elif chosen and gain >= ADD_SHARE * excess:  # the share of what is left decides
+            reason = (f"the best candidate on top of {' + '.join(e.name for e in real_of(chosen))}"
+                      f", {best.name}, removes only {100 * max(gain, 0) / cur**2:.0f} % of what "
+                      f"is left on select cycles (needs {100 * _later_share(best, rounds[0]):.0f}"
+                      " %)")
+            break
         else:
             reason = (f"the best candidate, {best.name}, removes only "
                       f"{100 * max(gain, 0) / excess:.0f} % of the error above the floor on "

@@ -33,3 +33,24 @@ def test_profile_scan_moves_the_first_size_with_an_offset_underneath():
     assert pooled(exps, "fit", out, weighted=True)[0] < pooled(exps, "fit", model,
                                                                weighted=True)[0]
     assert np.isfinite(out[2].parameters["torque"])
+
+
+def test_a_play_raises_the_floor_and_an_unbalance_does_not():
+    """What a taken effect adds to the twin's own step sensitivity (its answer at twice the
+    steps) is the floor for the next: a play's impacts move the twin's cycle by a few percent,
+    more than the nominal twin's own (here 0.8 %), and an unbalance not at all (a friction took
+    77 % of what a lone play left, which was the impacts' mismatch, not a second fault)."""
+    import math
+
+    from ked_twin.analysis.selection import MODEL_FLOOR, step_floor2
+
+    g3 = 0.00226
+    rec = simulate(PlantConfig(rpm=259.0, cycles=6, seed=9, noise_rel=0.003),
+                   [{"name": "cam_backlash", "parameters": {"g3": g3}}])
+    exps, _ = experiments_of(make_recording(rec.t, rec.a_t, rec.tacho, "plant"),
+                             nominal().R_a, "plant")
+    attach_twins(exps, nominal(), lambda _s: None)
+    play = step_floor2(exps, (Effect("cam_backlash", {"g3": g3}),))
+    unbalance = step_floor2(exps, (Effect("rocker_unbalance", {"torque": 0.9, "phase": 2.1}),))
+    assert math.sqrt(play) > 0.3 * MODEL_FLOOR, play
+    assert math.sqrt(unbalance) < 0.3 * math.sqrt(play), (play, unbalance)
