@@ -405,6 +405,12 @@ def fit_process_load(ev: FitView, target: np.ndarray) -> dict[str, float]:
             q[edge] = float(grid[int(np.argmin(costs))])
         q = coordinate(ev, target, "process_load", q, {
             "torque": (0.0, min(2.5 * q["torque"] + 0.3, t_hi))}, sweeps=1)
+    # an edge moved by d leaves a pulse of width d in the acceleration: the cost has a V-shaped
+    # notch at the true edge (0.03 there, 0.10 half a degree off at 124.7 rpm), which a
+    # gradient step misses and a bracketing search within the grid's step finds
+    a, b = q["from_deg"], q["to_deg"]
+    q = coordinate(ev, target, "process_load", q, {"from_deg": (a - 0.5, a + 0.5),
+                                                   "to_deg": (b - 0.5, b + 0.5)}, sweeps=1)
     a, b, t = q["from_deg"], q["to_deg"], q["torque"]
     q = refine(ev, target, "process_load", ["torque", "from_deg", "to_deg"], [t, a, b],
                [0.0, a - 0.5, b - 0.5], [min(2 * t + 0.3, t_hi), a + 0.5, b + 0.5], {},

@@ -521,8 +521,8 @@ def steady_state(m: Machine, rpm: float, p: np.ndarray | None = None,
     first step overshoots; the next comes back).
     jacobian: the cycle map's Jacobian minus I near x0 (cycle_jacobian; a fit passes its
     branch's): Newton steps start from it, updated by Broyden, and ten perturbed cycles compute
-    a fresh one only where a step with it does not help. A cycle's check reuses the two cycles
-    the last step already ran.
+    a fresh one only where a step with it does not halve the cycle change. The check reuses the
+    two cycles the last step already ran.
     """
     sim = make_sim(m, rpm, p, tab, steps_per_period, multiple_of)
     n = round(sim.period / sim.dt)
