@@ -28,7 +28,7 @@ from .compare import complete_cycles, resample
 from .evaluation import STEPS, Evaluator, grid_size
 from .evaluation import lowpass as _lowpass
 from .recording import Recording
-from .selection import Experiment, Selection, pooled, select, split, spread, transfer
+from .selection import Experiment, Selection, pooled, real_of, select, split, spread, transfer
 
 START_OFFSET_DEG = 1.5  # a tachometer offset above this is applied before any fit
 SPEED_STEP = 0.02     # consecutive cycles more than 2 % apart in speed: another experiment
@@ -201,7 +201,7 @@ def analyse(recordings: list[tuple[Recording, str]], m: Machine,
                            if e.name not in fx.NUISANCE]
         sel.ties = [x for e, x in zip(sel.effects, sel.ties, strict=True)
                     if e.name not in fx.NUISANCE]
-        sel.effects = tuple(e for e in sel.effects if e.name not in fx.NUISANCE)
+        sel.effects = real_of(sel.effects)
         for e in exps:  # each recording's own tachometer, corrected alike
             e.ev.set_offset(e.ev.offset + d)
     if abs(math.degrees(phi)) > 1.0:

@@ -212,15 +212,15 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
     partial = False  # the first effect removed less than WELL_SHARE of the excess
     ties: dict[str, list[str]] = {}  # per effect taken: the candidates as good in its round
     floor2_0 = floor2
-    while sum(e.name not in fx.NUISANCE for e in chosen) < MAX_EFFECTS:
+    while len(real_of(chosen)) < MAX_EFFECTS:
         if real_of(chosen):  # what the effects taken add to the twin's own floor
             floor2 = floor2_0 + step_floor2(exps, chosen)
-            say(f"  floor with {' + '.join(e.name for e in real_of(chosen))}: "
+            say(f"  floor with {_names(real_of(chosen))}: "
                 f"{math.sqrt(floor2):.4f} (the twin's own step sensitivity with them)")
         if cur**2 < 1.5 * floor2:
             why = "" if floor2 == floor2_0 else (
                 f", {math.sqrt(floor2 - floor2_0):.4f} of it the twin's own step sensitivity "
-                f"with {' + '.join(e.name for e in real_of(chosen))}")
+                f"with {_names(real_of(chosen))}")
             reason = (f"the remaining error ({cur:.4f}) is within the floor "
                       f"({math.sqrt(floor2):.4f}{why}): nothing left to explain")
             break
@@ -258,7 +258,7 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
             partial = not chosen and gain < WELL_SHARE * excess
             ties[best.name] = _ties(fits, best, floor2)
             chosen, cur = best.model, best.select_nrmse
-            reason = (f"{' + '.join(e.name for e in real_of(chosen))} remove"
+            reason = (f"{_names(real_of(chosen))} remove"
                       f"{'s' if len(real_of(chosen)) == 1 else ''} "
                       f"{100 * gain / excess:.0f} % of the error above the floor")
             if len(chosen) > 1:  # settle them together (an offset with its effect too)
@@ -273,10 +273,10 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
                 break
             rounds.append([pair])
             chosen, cur = pair.model, pair.select_nrmse
-            reason = (f"{' + '.join(e.name for e in chosen)} remove {100 * gain2 / excess:.0f} "
+            reason = (f"{_names(chosen)} remove {100 * gain2 / excess:.0f} "
                       "% of the error above the floor")
         elif chosen and gain >= ADD_SHARE * excess:  # the share of what is left decides
-            reason = (f"the best candidate on top of {' + '.join(e.name for e in real_of(chosen))}"
+            reason = (f"the best candidate on top of {_names(real_of(chosen))}"
                       f", {best.name}, removes only {100 * max(gain, 0) / cur**2:.0f} % of what "
                       f"is left on select cycles (needs {100 * _later_share(best, rounds[0]):.0f}"
                       " %)")
@@ -291,7 +291,7 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
     if not chosen and not reason:
         reason = "no candidate"
     sel = Selection(chosen, reason, rounds, floor)
-    if sum(e.name not in fx.NUISANCE for e in chosen) > 1:
+    if len(real_of(chosen)) > 1:
         sel.effects = joint_refine(exps, backfit(exps, chosen, sweeps=2))
     sel.ties = [ties.get(e.name, []) for e in sel.effects]
     sel.ambiguous = list(dict.fromkeys(n for t in sel.ties for n in t))
@@ -406,7 +406,7 @@ def _scan_pairs(exps, pairs: list[Candidate], say, workers, floor2: float) -> Ca
     model = backfit(exps, min(refined, key=lambda mdl: pooled(exps, "fit", mdl,
                                                               weighted=True)[0]), sweeps=2)
     err = pooled(exps, "select", model, weighted=True)[0]
-    say(f"  {' + '.join(e.name for e in model)} scanned, refined, backfitted: select nrmse "
+    say(f"  {_names(model)} scanned, refined, backfitted: select nrmse "
         f"{err:.4f}  {' '.join(_fmt(e.parameters) for e in model)}")
     last = model[-1]
     return Candidate(last.name, last.parameters, model[:-1], select_nrmse=err,
@@ -425,7 +425,7 @@ def _profile_scan(exps: list[Experiment], model: Effects, cheap: bool = False) -
     steps, and the best four get its whole fit; else a coarse grid, refined locally. A
     nuisance in the model (the offset refitted with the first) stays underneath as it is."""
     nuis = tuple(e for e in model if e.name in fx.NUISANCE)
-    real = tuple(e for e in model if e.name not in fx.NUISANCE)
+    real = real_of(model)
     if len(real) != 2:
         return model
     first, second = real
@@ -475,6 +475,10 @@ def _rescan_alone(exps: list[Experiment], model: Effects) -> Effects:
         return model
     refined = (*nuis, *joint_refine(exps, real_of(best[1]), nuis, check=False))
     return min((best[1], refined), key=lambda m: pooled(exps, "fit", m, weighted=True)[0])
+
+
+def _names(effects: Effects) -> str:
+    return " + ".join(e.name for e in effects)
 
 
 def real_of(effects: Effects) -> Effects:
