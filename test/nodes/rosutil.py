@@ -24,8 +24,10 @@ def spinning(*nodes):
     try:
         yield ex
     finally:
-        ex.shutdown(timeout_sec=2.0)
-        th.join(timeout=2.0)
+        ex.shutdown(timeout_sec=10.0)
+        th.join(timeout=10.0)
+        if th.is_alive():  # destroying a node the executor still spins crashes rclpy
+            raise RuntimeError("the executor's thread did not stop within 10 s")
         for n in nodes:
             n.destroy_node()
 
