@@ -36,6 +36,7 @@ STEPS_PER_PERIOD = 10  # steps per period of the highest natural frequency (see 
 # the friction contacts, by kind: traverse friction in backlash 1, 2, 4, the process-load window,
 # Coulomb friction on J1..J4 (their last impulses start the next step's solve)
 CONTACT_KINDS = ("backlash1", "backlash2", "backlash4", "window", "Mf1", "Mf2", "Mf3", "Mf4")
+STALL = 3.0  # x newton_tol: below it a fit's solve takes no fresh Jacobian (steady_state)
 RESIDUAL_SCALE = np.array([1e-5] * 5 + [1e-3] * 5)  # rad, rad/s: a state that repeats
 TWO_PI = 2.0 * math.pi
 
@@ -450,7 +451,9 @@ def shift_per_cycle() -> np.ndarray:
 
 def cycle_change(a: np.ndarray, b: np.ndarray) -> float:
     """Cycle-to-cycle change: rms(a - b) / rms(b) of two cycles on the same grid."""
-    return float(np.sqrt(np.mean((a - b) ** 2)) / max(np.sqrt(np.mean(b**2)), 1e-300))
+    d = a - b
+    bb = np.ascontiguousarray(b)
+    return float(math.sqrt(float(d @ d)) / max(math.sqrt(float(bb @ bb)), 1e-300))
 
 
 @dataclass
@@ -521,8 +524,9 @@ def steady_state(m: Machine, rpm: float, p: np.ndarray | None = None,
     first step overshoots; the next comes back).
     jacobian: the cycle map's Jacobian minus I near x0 (cycle_jacobian; a fit passes its
     branch's): Newton steps start from it, updated by Broyden, and ten perturbed cycles compute
-    a fresh one only where a step with it does not halve the cycle change. The check reuses the
-    two cycles the last step already ran.
+    a fresh one only where a step with it does not halve the cycle change, and the solve stops
+    where such a step fails within STALL x newton_tol. The check reuses the two cycles the last
+    step already ran.
     """
     sim = make_sim(m, rpm, p, tab, steps_per_period, multiple_of)
     n = round(sim.period / sim.dt)
@@ -530,7 +534,7 @@ def steady_state(m: Machine, rpm: float, p: np.ndarray | None = None,
     x = sim.state() if x0 is None else np.array(x0, dtype=float)
     for _ in range(warmup_cycles if x0 is None else 0):
         x = _cycle_map(sim, x, n) - shift
-    mult = np.full(10, np.nan)
+    J_used = None  # the last Newton matrix: its eigenvalues are the multipliers reported
 
     def change_from(x: np.ndarray) -> tuple[float, np.ndarray, tuple]:
         """(cycle change, the state one cycle on, (both cycles, the state after them))."""
@@ -556,7 +560,8 @@ def steady_state(m: Machine, rpm: float, p: np.ndarray | None = None,
     creep = sim.p[d.VS] > 0.0
     improving = creep and x0 is None
     newton = 0
-    while newton < max_newton:
+    stalled = False
+    while newton < max_newton and not stalled:
         # done when cycles repeat and the state does too, or has stopped closing in (the
         # scheme's own cycle-to-cycle jitter); cycles alone can repeat while a belt creeps
         if best < newton_tol and (res < 1.0 or not improving):
@@ -564,7 +569,7 @@ def steady_state(m: Machine, rpm: float, p: np.ndarray | None = None,
         r = x_next - x
         if Jm is None:
             Jm, fresh = _jacobian(sim, n, x, r), True
-        mult = np.linalg.eigvals(Jm + np.eye(10))
+        J_used = Jm
         dx = np.linalg.lstsq(Jm, -r, rcond=1e-10)[0]
         # the map is only piecewise smooth (stick-slip, backlash): damp the step until it helps,
         # the cycle's acceleration or the state's own residual (a belt creeping onto its flank
@@ -586,6 +591,14 @@ def steady_state(m: Machine, rpm: float, p: np.ndarray | None = None,
                     Jm = Jm + np.outer((xn - x - s_) - r - Jm @ s_, s_) / float(s_ @ s_)
                 fresh = False
                 x, best, x_next, res, ran = x + s_, ch, xn, rn, rn_ran
+                break
+            if jacobian is not None and best < STALL * newton_tol and not improving:
+                # this close, the map's switches (stick-slip, a flank) jitter the cycle by
+                # about this much whatever the step: a fresh Jacobian and a line search would
+                # cost ten times the cycles and end where this one is
+                if ch < best:
+                    x, best, x_next, res, ran = x + lam * dx, ch, xn, rn, rn_ran
+                stalled = True
                 break
             lam *= 0.5
         else:
@@ -616,5 +629,6 @@ def steady_state(m: Machine, rpm: float, p: np.ndarray | None = None,
     acc = [c[:, C["ddgamma5"]] for c in cycles]
     change = max(cycle_change(acc[i], acc[i - 1]) for i in range(1, len(acc)))
     periodic = change < tol
+    mult = np.full(10, np.nan) if J_used is None else np.linalg.eigvals(J_used + np.eye(10))
     return SteadyState(sim=sim, x0=x0, periodic=periodic, change=change, multipliers=mult,
                        cycles=cycles[-1:] if periodic else cycles, method="shooting")
