@@ -51,10 +51,15 @@ def align(rec: np.ndarray, rpm: float, offset: float, n: int,
     T = 60.0 / rpm
     tau, rows, cam = align_to_tacho(rec, rpm, offset)
     grid = np.arange(n) * T / n
-    x = np.interp(grid, tau, rows[:, C[col]], period=T)
-    g5 = np.interp(grid, tau, rows[:, C["gamma5"]], period=T)
-    cam = np.interp(grid, tau, cam + offset, period=T)
-    return x, g5, np.mod(cam, TWO_PI)
+    # np.interp(..., period=T) on tau, which is sorted in [0, T) already: padded once here
+    xp = np.concatenate(([tau[-1] - T], tau, [tau[0] + T]))
+
+    def on_grid(f: np.ndarray) -> np.ndarray:
+        return np.interp(grid, xp, np.concatenate(([f[-1]], f, [f[0]])))
+
+    x = on_grid(rows[:, C[col]])
+    g5 = on_grid(rows[:, C["gamma5"]])
+    return x, g5, np.mod(on_grid(cam + offset), TWO_PI)
 
 
 class Evaluator:

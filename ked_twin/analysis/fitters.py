@@ -272,6 +272,7 @@ def fit_profile(ev: FitView, target: np.ndarray) -> dict[str, float]:
     sizes = [v.nominal.size for v in getattr(ev, "views", [ev])]  # a Stack's experiments
     dpp = 360.0 / max(sizes)
     reach = round(0.5 * PROFILE_STEP_DEG / dpp) + 1
+    lag = _Lagged(r, sizes)
     screened = []
     for w in PROFILE_WIDTHS:
         for c0 in np.arange(0.0, 360.0, PROFILE_STEP_DEG):
@@ -282,8 +283,9 @@ def fit_profile(ev: FitView, target: np.ndarray) -> dict[str, float]:
             ss = float(s1 @ s1)
             if ss == 0.0:
                 continue
-            for d in range(-reach, reach + 1):  # the response moved d grid points later
-                k = float(_shifted(s1, sizes, d * dpp) @ r) / ss
+            ds = range(-reach, reach + 1)  # the response moved d grid points later
+            for d, dot in zip(ds, lag.dots(s1, [d * dpp for d in ds]), strict=True):
+                k = float(dot) / ss
                 screened.append((rr - k * k * ss, {"height": float(np.clip(k, h_lo, h_hi)),
                                                    "center_deg": float((c0 + d * dpp) % 360.0),
                                                    "width_deg": w}))
@@ -316,10 +318,22 @@ def fit_profile(ev: FitView, target: np.ndarray) -> dict[str, float]:
     return q
 
 
-def _shifted(x: np.ndarray, sizes: list[int], deg: float) -> np.ndarray:
-    """x (blocks of the given sizes, each one cycle) with every block moved deg later."""
-    parts = np.split(x, np.cumsum(sizes)[:-1])
-    return np.concatenate([np.roll(b, round(deg * b.size / 360.0)) for b in parts])
+class _Lagged:
+    """r (blocks of the given sizes, each one cycle) against x with every block moved by some
+    degrees: dots(x, degs)[j] is (x, each block rolled degs[j] later) @ r, every lag from one
+    circular correlation per block."""
+
+    def __init__(self, r: np.ndarray, sizes: list[int]):
+        self.cuts = np.cumsum(sizes)[:-1]
+        self.R = [np.fft.rfft(b) for b in np.split(r, self.cuts)]
+
+    def dots(self, x: np.ndarray, degs: Sequence[float]) -> np.ndarray:
+        out = np.zeros(len(degs))
+        for b, R in zip(np.split(x, self.cuts), self.R, strict=True):
+            n = b.size
+            corr = np.fft.irfft(np.conj(np.fft.rfft(b)) * R, n)  # corr[k] = roll(b, k) @ r
+            out += corr[[round(d * n / 360.0) % n for d in degs]]
+        return out
 
 
 PROFILE_WIDTHS = (6.0, 9.0, 13.0, 19.0, 28.0, 40.0)  # deg: each 1.4-1.5x the last
@@ -377,17 +391,22 @@ def fit_process_load(ev: FitView, target: np.ndarray) -> dict[str, float]:
     def sector(a: float) -> Callable[[float], Effect]:
         return lambda v: Effect("process_load", {"torque": v, "from_deg": a, "to_deg": a + width})
 
-    sectors = [_linear(ev, sector(float(a)), T0) for a in range(0, 360, width)]
-    ns = len(sectors)
+    S = np.array([_linear(ev, sector(float(a)), T0) for a in range(0, 360, width)])
+    ns, half = S.shape[0], S.shape[0] // 2
+    # a window of k sectors from sector i responds with their sum: its one-column least squares
+    # from the sectors' Gram matrix and their products with r
+    G, b, rr = S @ S.T, S @ r, float(r @ r)
     cands = []
     for i in range(ns):
-        acc = np.zeros_like(r)
-        for k in range(1, ns // 2 + 1):
-            acc = acc + sectors[(i + k - 1) % ns]
-            (c,), err = _lsq([acc], r)
-            if c > 0:
-                cands.append((err, {"torque": float(min(c, t_hi)), "from_deg": float(i * width),
-                                    "to_deg": float(i * width + k * width)}))
+        ids = (i + np.arange(half)) % ns
+        ar = np.cumsum(b[ids])
+        aa = np.diagonal(np.cumsum(np.cumsum(G[np.ix_(ids, ids)], axis=0), axis=1))
+        for k in range(1, half + 1):
+            if aa[k - 1] > 0.0 and ar[k - 1] > 0.0:
+                c = ar[k - 1] / aa[k - 1]
+                cands.append((rr - c * ar[k - 1], {
+                    "torque": float(min(c, t_hi)), "from_deg": float(i * width),
+                    "to_deg": float(i * width + k * width)}))
     cands.sort(key=lambda x: x[0])
     top = _dedupe([p for _, p in cands], ("from_deg", "to_deg"), 5.0, 6)
     # the edges step the acceleration: the residual's largest jumps are edge candidates
