@@ -576,7 +576,9 @@ def joint_refine(exps: list[Experiment], effects: Effects, base: Effects = (),
 def uncertainties(exps: list[Experiment], effects: Effects) -> list[dict[str, float]]:
     """One standard uncertainty per parameter: the Gauss-Newton covariance s^2 (J^T J)^-1 at
     the optimum, s^2 the fit residual's mean square, inflated by the residual's correlation
-    length (neighbouring grid points are not independent)."""
+    length (neighbouring grid points are not independent); in quadrature with how far the
+    parameters move where the truth is the twin at twice its integration steps (pinv(J) of
+    that answer's change), a floor under the model's own form error that no noise shows."""
     out: list[dict[str, float]] = []
     if not effects:
         return out
@@ -594,9 +596,11 @@ def uncertainties(exps: list[Experiment], effects: Effects) -> list[dict[str, fl
     J = np.column_stack(cols)
     s2 = float(np.mean(res**2))
     L = correlation_length(res)
+    fine = np.concatenate([e.ev.finer().predict(effects) / e.scale for e in exps])
     try:
         cov = s2 * L * np.linalg.pinv(J.T @ J)
-        u = np.sqrt(np.clip(np.diag(cov), 0, None))
+        moved = np.linalg.pinv(J) @ (fine - base)
+        u = np.sqrt(np.clip(np.diag(cov), 0, None) + moved**2)
     except np.linalg.LinAlgError:
         u = np.full(len(x0), math.nan)
     i = 0

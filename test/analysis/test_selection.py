@@ -54,3 +54,38 @@ def test_a_play_raises_the_floor_and_an_unbalance_does_not():
     unbalance = step_floor2(exps, (Effect("rocker_unbalance", {"torque": 0.9, "phase": 2.1}),))
     assert math.sqrt(play) > 0.3 * MODEL_FLOOR, play
     assert math.sqrt(unbalance) < 0.3 * math.sqrt(play), (play, unbalance)
+
+
+def test_an_unbalance_uncertainty_covers_the_twins_own_step():
+    """Against the plant (another implementation of the spec) an unbalance fits 0.8 % small;
+    the noise's covariance alone put that at 9 standard uncertainties. The uncertainty also
+    holds how far the parameters move where the truth is the twin at twice its steps: for the
+    torque that move is most of it, and the truth is within 4 of them (the phase, 0.0038 rad
+    off, is still 5.6 of its own: the rest of the plant's difference is not the step's)."""
+    import math
+
+    from ked_twin.analysis.pipeline import analyse
+    from ked_twin.analysis.selection import _model, _pack, _unpack
+
+    truth = {"torque": 0.9, "phase": 2.1}
+    p = simulate(PlantConfig(rpm=251.3, cycles=10, seed=7, noise_rel=0.005),
+                 [{"name": "rocker_unbalance", "parameters": truth}])
+    a = analyse([(make_recording(p.t, p.a_t, p.tacho, "plant"), "plant")], nominal(),
+                progress=lambda _s: None)
+    (e,), (u,) = a.selection.effects, a.selection.uncertainty
+    assert e.name == "rocker_unbalance"
+    assert abs(e.parameters["torque"] - truth["torque"]) < 4 * u["torque"], (e, u)
+    exps = a.experiments
+    x0, lo, hi = _pack((e,))
+    cols = []
+    for i, v in enumerate(x0):
+        h = max(abs(v) * 0.02, (hi[i] - lo[i]) * 2e-3)
+        xp, xm = list(x0), list(x0)
+        xp[i], xm[i] = v + h, v - h
+        cols.append((_model(exps, _unpack((e,), xp)) - _model(exps, _unpack((e,), xm))) / (2 * h))
+    fine = np.concatenate([x.ev.finer().predict((e,)) / x.scale for x in exps])
+    moved = np.linalg.pinv(np.column_stack(cols)) @ (fine - _model(exps, (e,)))
+    for k, m in zip(("torque", "phase"), moved, strict=True):
+        assert u[k] >= abs(m) * (1 - 1e-9), (k, u, moved)
+    noise = math.sqrt(u["torque"] ** 2 - moved[0] ** 2)  # what the residual's covariance gives
+    assert u["torque"] > 2 * noise, (u, moved)
