@@ -84,8 +84,11 @@ def test_tacho_offset_moves_the_pulse_not_the_machine():
     s1 = steady_cycle(400.0, n=16, tacho_offset_deg=10.0)
     assert min(s0.alpha2[0], 2 * math.pi - s0.alpha2[0]) < 1e-9
     assert s1.alpha2[0] == pytest.approx(off, abs=1e-9)
-    k = int(np.argmax(s0.alpha2 >= off))  # where the offset pulse falls in s0's cycle
-    frac = (off - s0.alpha2[k - 1]) / (s0.alpha2[k] - s0.alpha2[k - 1])
+    # the pulse's own sample can read 2 pi - 1e-15 (it did on an EPYC): angles in [-pi, pi)
+    a2 = np.mod(s0.alpha2 + math.pi, 2 * math.pi) - math.pi
+    k = int(np.argmax(a2 >= off))  # where the offset pulse falls in s0's cycle
+    assert k > 0
+    frac = (off - a2[k - 1]) / (a2[k] - a2[k - 1])
     t_off = s0.t[k - 1] + frac * (s0.t[k] - s0.t[k - 1])
     at = steady_cycle(400.0, t=np.array([t_off]))
     assert at.alpha2[0] == pytest.approx(off, abs=1e-6)
