@@ -36,7 +36,6 @@ STEPS_PER_PERIOD = 10  # steps per period of the highest natural frequency (see 
 # the friction contacts, by kind: traverse friction in backlash 1, 2, 4, the process-load window,
 # Coulomb friction on J1..J4 (their last impulses start the next step's solve)
 CONTACT_KINDS = ("backlash1", "backlash2", "backlash4", "window", "Mf1", "Mf2", "Mf3", "Mf4")
-STALL = 3.0  # x newton_tol: below it a fit's solve takes no fresh Jacobian (steady_state)
 RESIDUAL_SCALE = np.array([1e-5] * 5 + [1e-3] * 5)  # rad, rad/s: a state that repeats
 TWO_PI = 2.0 * math.pi
 
@@ -524,9 +523,8 @@ def steady_state(m: Machine, rpm: float, p: np.ndarray | None = None,
     first step overshoots; the next comes back).
     jacobian: the cycle map's Jacobian minus I near x0 (cycle_jacobian; a fit passes its
     branch's): Newton steps start from it, updated by Broyden, and ten perturbed cycles compute
-    a fresh one only where a step with it does not halve the cycle change, and the solve stops
-    where such a step fails within STALL x newton_tol. The check reuses the two cycles the last
-    step already ran.
+    a fresh one only where a step with it does not halve the cycle change. The check reuses the
+    two cycles the last step already ran.
     """
     sim = make_sim(m, rpm, p, tab, steps_per_period, multiple_of)
     n = round(sim.period / sim.dt)
@@ -560,8 +558,7 @@ def steady_state(m: Machine, rpm: float, p: np.ndarray | None = None,
     creep = sim.p[d.VS] > 0.0
     improving = creep and x0 is None
     newton = 0
-    stalled = False
-    while newton < max_newton and not stalled:
+    while newton < max_newton:
         # done when cycles repeat and the state does too, or has stopped closing in (the
         # scheme's own cycle-to-cycle jitter); cycles alone can repeat while a belt creeps
         if best < newton_tol and (res < 1.0 or not improving):
@@ -591,14 +588,6 @@ def steady_state(m: Machine, rpm: float, p: np.ndarray | None = None,
                     Jm = Jm + np.outer((xn - x - s_) - r - Jm @ s_, s_) / float(s_ @ s_)
                 fresh = False
                 x, best, x_next, res, ran = x + s_, ch, xn, rn, rn_ran
-                break
-            if jacobian is not None and best < STALL * newton_tol and not improving:
-                # this close, the map's switches (stick-slip, a flank) jitter the cycle by
-                # about this much whatever the step: a fresh Jacobian and a line search would
-                # cost ten times the cycles and end where this one is
-                if ch < best:
-                    x, best, x_next, res, ran = x + lam * dx, ch, xn, rn, rn_ran
-                stalled = True
                 break
             lam *= 0.5
         else:

@@ -135,7 +135,7 @@ def test_a_carried_jacobian_lands_on_the_fresh_solves_cycle():
     one is computed)."""
     from ked_twin.analysis.evaluation import STEPS
     from ked_twin.model import effects as fx
-    from ked_twin.model.integrate import STALL, cycle_jacobian
+    from ked_twin.model.integrate import cycle_jacobian
 
     rpm = 251.3
     base = steady_state(M, rpm, steps_per_period=STEPS)
@@ -148,6 +148,5 @@ def test_a_carried_jacobian_lands_on_the_fresh_solves_cycle():
     assert cycle_change(acc, base.cycle[:, C["ddgamma5"]]) > 0.02  # the unbalance shows
     for jac in (J, 50.0 * np.eye(10)):
         ss = steady_state(m2, rpm, jacobian=jac, **kw)
-        # a carried solve stops within STALL x newton_tol, where the fresh one jitters too
-        assert ss.change < STALL * 1e-3
+        assert ss.change < 1e-3
         assert cycle_change(ss.cycle[:, C["ddgamma5"]], acc) < 2e-3
