@@ -58,10 +58,10 @@ def test_a_play_raises_the_floor_and_an_unbalance_does_not():
 
 def test_an_unbalance_uncertainty_covers_the_twins_own_step():
     """Against the plant (another implementation of the spec) an unbalance fits 0.8 % small;
-    the noise's covariance alone put that at 9 standard uncertainties. The uncertainty also
-    holds how far the parameters move where the truth is the twin at twice its steps: for the
-    torque that move is most of it, and the truth is within 4 of them (the phase, 0.0038 rad
-    off, is still 5.6 of its own: the rest of the plant's difference is not the step's)."""
+    the noise's covariance alone (0.0008 N m) put that at 9 standard uncertainties. The
+    uncertainty also holds how far the parameters move where the truth is the twin at twice
+    its steps: for the torque that move is most of it (0.0062 in all), and the truth is within
+    4 of them for both parameters (1.2 and 2.5 measured)."""
     import math
 
     from ked_twin.analysis.pipeline import analyse
@@ -74,7 +74,8 @@ def test_an_unbalance_uncertainty_covers_the_twins_own_step():
                 progress=lambda _s: None)
     (e,), (u,) = a.selection.effects, a.selection.uncertainty
     assert e.name == "rocker_unbalance"
-    assert abs(e.parameters["torque"] - truth["torque"]) < 4 * u["torque"], (e, u)
+    for k in truth:
+        assert abs(e.parameters[k] - truth[k]) < 4 * u[k], (k, e.parameters, u)
     exps = a.experiments
     x0, lo, hi = _pack((e,))
     cols = []
