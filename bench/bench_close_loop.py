@@ -1,6 +1,6 @@
 """Benchmark: close_loop's analysis of 10-cycle plant recordings, seconds each (one run).
 
-    .venv/bin/python bench/bench_close_loop.py
+    .venv/bin/python bench/bench_close_loop.py [RPM ...]   # only the cases at these speeds
 
 Single effects at 160, 250 and 124.7 rpm and two effects at 200 rpm; for each, the seconds of
 the whole analysis on 1 and on 2 worker threads (candidates fitted side by side), the model
@@ -9,6 +9,7 @@ runs, what the analysis found and its error on the held-out cycles, before and a
 
 from __future__ import annotations
 
+import sys
 import time
 
 from ked_twin.analysis.pipeline import analyse, errors
@@ -26,7 +27,10 @@ CASES = [(160.3, []), (251.3, [UNB]), (124.7, [LOAD]), (200.0, [G3, UNB2])]
 
 def main() -> None:
     m = nominal()
+    only = {float(a) for a in sys.argv[1:]}
     for rpm, effs in CASES:
+        if only and rpm not in only:
+            continue
         p = simulate(PlantConfig(rpm=rpm, cycles=10, seed=7, noise_rel=0.005), effs)
         rec = make_recording(p.t, p.a_t, p.tacho, "bench")
         walls = {}
