@@ -573,6 +573,20 @@ def joint_refine(exps: list[Experiment], effects: Effects, base: Effects = (),
     return refined if after <= before * 1.01 else effects
 
 
+def sensitivity(exps: list[Experiment], effects: Effects) -> np.ndarray:
+    """d(model)/d(parameter) of the effects' free parameters (_pack's order), by central
+    differences: columns on the experiments' stacked, scaled grid (_model)."""
+    x0, lo, hi = _pack(effects)
+    cols = []
+    for i, v in enumerate(x0):
+        h = max(abs(v) * 0.02, (hi[i] - lo[i]) * 2e-3)
+        xp, xm = list(x0), list(x0)
+        xp[i], xm[i] = v + h, v - h
+        cols.append((_model(exps, _unpack(effects, xp)) - _model(exps, _unpack(effects, xm)))
+                    / (2 * h))
+    return np.column_stack(cols)
+
+
 def uncertainties(exps: list[Experiment], effects: Effects) -> list[dict[str, float]]:
     """One standard uncertainty per parameter: the Gauss-Newton covariance s^2 (J^T J)^-1 at
     the optimum, s^2 the fit residual's mean square, inflated by the residual's correlation
@@ -582,18 +596,10 @@ def uncertainties(exps: list[Experiment], effects: Effects) -> list[dict[str, fl
     out: list[dict[str, float]] = []
     if not effects:
         return out
-    x0, lo, hi = _pack(effects)
-    target = _target(exps)
+    x0 = _pack(effects)[0]
     base = _model(exps, effects)
-    res = target - base
-    cols = []
-    for i, v in enumerate(x0):
-        h = max(abs(v) * 0.02, (hi[i] - lo[i]) * 2e-3)
-        xp, xm = list(x0), list(x0)
-        xp[i], xm[i] = v + h, v - h
-        cols.append((_model(exps, _unpack(effects, xp)) - _model(exps, _unpack(effects, xm)))
-                    / (2 * h))
-    J = np.column_stack(cols)
+    res = _target(exps) - base
+    J = sensitivity(exps, effects)
     s2 = float(np.mean(res**2))
     L = correlation_length(res)
     fine = np.concatenate([e.ev.finer().predict(effects) / e.scale for e in exps])

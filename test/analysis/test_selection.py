@@ -65,7 +65,7 @@ def test_an_unbalance_uncertainty_covers_the_twins_own_step():
     import math
 
     from ked_twin.analysis.pipeline import analyse
-    from ked_twin.analysis.selection import _model, _pack, _unpack
+    from ked_twin.analysis.selection import _model, sensitivity
 
     truth = {"torque": 0.9, "phase": 2.1}
     p = simulate(PlantConfig(rpm=251.3, cycles=10, seed=7, noise_rel=0.005),
@@ -77,15 +77,8 @@ def test_an_unbalance_uncertainty_covers_the_twins_own_step():
     for k in truth:
         assert abs(e.parameters[k] - truth[k]) < 4 * u[k], (k, e.parameters, u)
     exps = a.experiments
-    x0, lo, hi = _pack((e,))
-    cols = []
-    for i, v in enumerate(x0):
-        h = max(abs(v) * 0.02, (hi[i] - lo[i]) * 2e-3)
-        xp, xm = list(x0), list(x0)
-        xp[i], xm[i] = v + h, v - h
-        cols.append((_model(exps, _unpack((e,), xp)) - _model(exps, _unpack((e,), xm))) / (2 * h))
     fine = np.concatenate([x.ev.finer().predict((e,)) / x.scale for x in exps])
-    moved = np.linalg.pinv(np.column_stack(cols)) @ (fine - _model(exps, (e,)))
+    moved = np.linalg.pinv(sensitivity(exps, (e,))) @ (fine - _model(exps, (e,)))
     for k, m in zip(("torque", "phase"), moved, strict=True):
         assert u[k] >= abs(m) * (1 - 1e-9), (k, u, moved)
     noise = math.sqrt(u["torque"] ** 2 - moved[0] ** 2)  # what the residual's covariance gives
