@@ -264,6 +264,7 @@ class ComparatorNode(Node):
         # speed) runs in a worker so the subscriptions keep draining the DDS queues meanwhile
         self._work: queue.Queue = queue.Queue()
         self._stop = threading.Event()
+        self._life, self._closed = threading.Lock(), False  # see _send
         self._worker = threading.Thread(target=self._compare_loop, daemon=True)
         self._worker.start()
         self.create_timer(0.05, self._cut)
@@ -378,7 +379,7 @@ class ComparatorNode(Node):
         values.update(sorted(faults.items()))
         values.update({f"last {self.health.recent_s:.0f} s: {k}": v
                        for k, v in sorted(h.recent.items())})
-        self.pub_diag.publish(msgs.diagnostic(msgs.status_name(self, "input"), LEVEL[h.level],
+        self._send(self.pub_diag, msgs.diagnostic(msgs.status_name(self, "input"), LEVEL[h.level],
                                               h.message, values,
                                               self.get_clock().now().to_msg()))
         last_level, last_t = self._logged
@@ -463,7 +464,7 @@ class ComparatorNode(Node):
                              "t_end": float(cycles[-1][1])},
                   **report}
         if publish:
-            self.pub_report.publish(String(data=json.dumps(report)))
+            self._send(self.pub_report, String(data=json.dumps(report)))
         return ident, report, line, augmented_yaml(m, ident)
 
     def _close_loop(self, cycles, rid: int | None = None) -> None:
@@ -473,13 +474,13 @@ class ComparatorNode(Node):
         try:
             _ident, report, line, text = self._analyse(cycles, self.machine, rid, publish=False)
             self.last_report = report
-            self.pub_machine.publish(String(data=text))
+            self._send(self.pub_machine, String(data=text))
             path = self.get_parameter("augmented_config_path").value
             if path:
                 with open(path, "w") as f:
                     f.write(text)
             eff = report["effect"]
-            self.pub_diag.publish(msgs.diagnostic(
+            self._send(self.pub_diag, msgs.diagnostic(
                 msgs.status_name(self, "close_loop"), DiagnosticStatus.OK if eff is None
                 else DiagnosticStatus.WARN,
                 f"effect: {eff['name'] if eff else 'none'}", {
@@ -497,7 +498,7 @@ class ComparatorNode(Node):
         finally:
             self._analysing.release()
         if report is not None:  # last: whoever reads it may ask for the next one at once
-            self.pub_report.publish(String(data=json.dumps(report)))
+            self._send(self.pub_report, String(data=json.dumps(report)))
 
     # --- close_loop by itself: watch, analyse, adopt ---------------------------------------
     def _watch(self, cycle, c, gen: int, counts: bool) -> None:
@@ -646,7 +647,7 @@ class ComparatorNode(Node):
         comparator/adopted_machine, for a sim that follows adopted machines."""
         self._use_twin(m, twins)
         self._config_in_use = None
-        self.pub_adopted.publish(String(data=text))
+        self._send(self.pub_adopted, String(data=text))
 
     # --- machine_config and flywheel_inertia on params_node, followed as the sim does -----
     def _fetch_config(self) -> None:
@@ -708,7 +709,7 @@ class ComparatorNode(Node):
         if take:
             self._config_in_use = str(held)
             # latched: a sim started later must not run an adopted machine given up here
-            self.pub_adopted.publish(String(data=RETRACTED))
+            self._send(self.pub_adopted, String(data=RETRACTED))
             if held != self.get_parameter("machine_config").value:
                 set_own(self, "machine_config", str(held))  # shows the file the twin is
             self.get_logger().info(f"twin: machine_config {held or '(nominal)'} of "
@@ -764,7 +765,7 @@ class ComparatorNode(Node):
         if self.last_auto is not None and self.last_auto is not last:
             values["last_analysis"] = json.dumps(
                 {k: v for k, v in self.last_auto.items() if k != "residual"}, default=str)
-        self.pub_diag.publish(msgs.diagnostic(
+        self._send(self.pub_diag, msgs.diagnostic(
             msgs.status_name(self, "auto_close_loop"), DiagnosticStatus.OK,
             self.auto_state, values, self.get_clock().now().to_msg()))
 
@@ -788,10 +789,10 @@ class ComparatorNode(Node):
         c = compare_cycle(t, a, t0, t1, twin, self.n)
         self.results.append(c)
         self.cycles_compared += 1
-        self.pub_err.publish(msgs.labelled_array({
+        self._send(self.pub_err, msgs.labelled_array({
             "t_start": [c.t_start], "rpm": [c.rpm], "nrmse": [c.nrmse],
             "rms_error": [c.rms_error], "peak_error": [c.peak_error]}))
-        self.pub_res.publish(msgs.labelled_array({
+        self._send(self.pub_res, msgs.labelled_array({
             "phase": np.arange(self.n) / self.n, "measured": c.measured, "twin": c.twin,
             "residual": c.residual}))
         no_motion = self._diagnose(c, twin_J2(twins.m))
@@ -800,9 +801,18 @@ class ComparatorNode(Node):
                                f"{c.nrmse:.3f}, rms error {c.rms_error:.0f}, peak error "
                                f"{c.peak_error:.0f} rad/s^2")
 
+    def _send(self, pub, msg) -> None:
+        """Publish msg unless the node is being destroyed: the compare worker and the analyses
+        publish from their own threads, and a publish racing destroy_node crashes rclpy."""
+        with self._life:
+            if not self._closed:
+                pub.publish(msg)
+
     def destroy_node(self) -> None:
         self._stop.set()
         self._worker.join(timeout=2.0)
+        with self._life:  # no thread publishes past this point
+            self._closed = True
         super().destroy_node()
 
     def _diagnose(self, c, J2: float) -> str | None:
@@ -818,7 +828,7 @@ class ComparatorNode(Node):
             level, text = DiagnosticStatus.WARN, "twin and machine drift apart"
         else:
             level, text = DiagnosticStatus.OK, "twin follows the machine"
-        self.pub_diag.publish(msgs.diagnostic(msgs.status_name(self), level, text, {
+        self._send(self.pub_diag, msgs.diagnostic(msgs.status_name(self), level, text, {
             "nrmse": c.nrmse, "rms_error_rad_s2": c.rms_error, "peak_error_rad_s2": c.peak_error,
             "camshaft_speed_rpm": c.rpm, "flywheel_inertia": J2,
             "cycles_compared": self.cycles_compared,

@@ -333,6 +333,8 @@ def test_a_vendor_topic_is_skipped_and_the_rest_played(tmp_path, case):
             try:
                 wait_for(lambda: proc.poll() is not None, 60, "the player to finish")
                 wait_for(lambda: comp.received_accel >= good().t.size, 10, "every sample")
+                # the cycles are compared in the node's worker, after the samples arrived
+                wait_for(lambda: comp.cycles_compared >= 2, 20, "two cycles compared")
             finally:
                 err = stop(proc)
     assert proc.returncode == 0, err
