@@ -276,10 +276,12 @@ def test_a_machine_with_its_accelerometer_elsewhere_scales_the_reading(tmp_path)
             t_set = time.monotonic()
             assert set_param(client, "machine_config", str(path)).successful
             wait_for(lambda: sim.machine_switches == 1, 10, "the switch")
-            t_switch = time.monotonic()
-            n = len(probe.cycles)  # 0.24 s a cycle: at least 4 whole ones after the lead
-            wait_for(lambda: len(probe.cycles) >= n + 8, 10, "cycles after the switch")
+            n = len(probe.cycles)  # 0.24 s a cycle
+            wait_for(lambda: len(probe.cycles) >= n + 10, 15, "cycles after the switch")
     before = max(a for t, a in accel if t < t_set)
-    after = max(a for t, a in accel if t > t_switch + 0.5)  # past what was computed ahead
+    # past what was computed ahead (under load, more than 0.5 s): what arrived after the
+    # sixth cycle since the switch
+    t_late = probe.cycles[n + 6][0]
+    after = max(a for t, a in accel if t > t_late)
     assert after == pytest.approx(2.0 * before, rel=0.05), (before, after)
     assert sim.R_a == pytest.approx(2.0 * m0.R_a)

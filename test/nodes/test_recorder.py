@@ -28,8 +28,9 @@ def test_records_the_twin(tmp_path):
         sim, rec = SimNode(), RecorderNode(str(out), DEFAULT_TOPICS)
         with spinning(sim, rec):
             # the recorder's own counts: a cycle the sim has published can still be in flight
-            wait_for(lambda: rec.counts.get("/twin/cycle", 0) >= 2 and rec.count > 2000, 30,
-                     "two simulated cycles recorded")
+            wait_for(lambda: rec.counts.get("/twin/cycle", 0) >= 2
+                     and rec.counts.get("/twin/rocker/accel", 0) > 1000, 30,
+                     "two simulated cycles and 1000 accelerometer samples recorded")
     with AnyReader([out], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as r:
         counts = {c.topic: c.msgcount for c in r.connections}
         accel = next(c for c in r.connections if c.topic == "/twin/rocker/accel")
