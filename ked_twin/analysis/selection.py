@@ -262,7 +262,7 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
                       f"{'s' if len(real_of(chosen)) == 1 else ''} "
                       f"{100 * gain / excess:.0f} % of the error above the floor")
             if len(chosen) > 1:  # settle them together (an offset with its effect too)
-                chosen = joint_refine(exps, chosen)
+                chosen = shake(exps, joint_refine(exps, chosen), floor2, workers)
                 cur = pooled(exps, "select", chosen, weighted=True)[0]
         elif gain >= PAIR_SHARE * excess and not chosen:  # pairs: for the first step only
             pair = _best_pair(exps, fits, say, workers, floor2)
@@ -292,7 +292,8 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
         reason = "no candidate"
     sel = Selection(chosen, reason, rounds, floor)
     if len(real_of(chosen)) > 1:
-        sel.effects = joint_refine(exps, backfit(exps, chosen, sweeps=2))
+        sel.effects = shake(exps, joint_refine(exps, backfit(exps, chosen, sweeps=2)),
+                            floor2, workers)
     sel.ties = [ties.get(e.name, []) for e in sel.effects]
     sel.ambiguous = list(dict.fromkeys(n for t in sel.ties for n in t))
     sel.uncertainty = uncertainties(exps, sel.effects)
@@ -405,6 +406,7 @@ def _scan_pairs(exps, pairs: list[Candidate], say, workers, floor2: float) -> Ca
                for r, mdl in zip(refined, models, strict=False)]
     model = backfit(exps, min(refined, key=lambda mdl: pooled(exps, "fit", mdl,
                                                               weighted=True)[0]), sweeps=2)
+    model = shake(exps, model, floor2, workers)
     err = pooled(exps, "select", model, weighted=True)[0]
     say(f"  {_names(model)} scanned, refined, backfitted: select nrmse "
         f"{err:.4f}  {' '.join(_fmt(e.parameters) for e in model)}")
@@ -571,6 +573,55 @@ def joint_refine(exps: list[Experiment], effects: Effects, base: Effects = (),
     before = pooled(exps, "select", base + effects, weighted=True)[0]
     after = pooled(exps, "select", base + refined, weighted=True)[0]
     return refined if after <= before * 1.01 else effects
+
+
+SHAKE_POINTS = 16      # per free parameter, in the box around a settled model
+SHAKE_BOX = 0.1        # sizes +-10 %, phases +-0.1 rad
+SHAKE_DEG = 6.0        # angles in degrees
+SHAKE_ROUNDS = 2
+
+
+def shake(exps: list[Experiment], effects: Effects, floor2: float,
+          workers: int = 2) -> Effects:
+    """Effects that interact through impacts (a play and what rattles it) have a cost with
+    narrow holes, and a settled fit can stop beside one, above the floor (S06: 0.034, the truth
+    beside it 0.006). Where the fit error is above the floor: a seeded cloud of points in a
+    small box around it, one model run each, and the best refined jointly; taken if better."""
+    model = tuple(effects)
+    real = real_of(model)
+    nuis = tuple(e for e in model if e.name in fx.NUISANCE)
+    if len(real) < 2:
+        return model
+    cur = pooled(exps, "fit", model, weighted=True)[0]
+    rng = np.random.default_rng(0)
+    for _ in range(SHAKE_ROUNDS):
+        if cur**2 < 1.5 * floor2:
+            break
+        x0, lo, hi = (np.asarray(v) for v in _pack(real))
+        box = np.array([_box(e.name, k, e.parameters[k]) for e in real for k in _free(e)])
+        pts = np.clip(x0 + rng.uniform(-1.0, 1.0, (SHAKE_POINTS * x0.size, x0.size)) * box,
+                      lo, hi)
+
+        def cost(x, real=real):
+            return pooled(exps, "fit", (*nuis, *_unpack(real, x)), weighted=True)[0]
+
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            costs = list(pool.map(cost, pts))
+        start = _unpack(real, pts[int(np.argmin(costs))])
+        tried = (*nuis, *joint_refine(exps, start, nuis, check=False))
+        err = pooled(exps, "fit", tried, weighted=True)[0]
+        if err >= cur:
+            break
+        model, real, cur = tried, real_of(tried), err
+    return model
+
+
+def _box(name: str, key: str, value: float) -> float:
+    """The half-width of shake's box for one parameter."""
+    spec = next(p for p in fx.SPECS[name].params if p.name == key)
+    if spec.angle:
+        return SHAKE_BOX if spec.unit == "rad" else SHAKE_DEG
+    return SHAKE_BOX * max(abs(value), 1e-3 * (spec.hi - spec.lo))
 
 
 def sensitivity(exps: list[Experiment], effects: Effects) -> np.ndarray:
