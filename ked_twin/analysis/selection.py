@@ -385,7 +385,9 @@ def _best_pair(exps, fits: list[Candidate], say, workers, floor2: float) -> Cand
 
 def _scan_pairs(exps, pairs: list[Candidate], say, workers, floor2: float) -> Candidate | None:
     """Pairs (second effects fitted on top of a first) with the first's size scanned under
-    each, the best two refined jointly, the better backfitted."""
+    each, the best two refined jointly, the better backfitted. The best-ranked cheap pairs
+    (one per worker) are settled first: where that reaches the floor, what is left is noise,
+    and the others are not scanned."""
     pairs = sorted(pairs, key=lambda c: c.select_nrmse)
     # ranked at the first effect's lone size, a pair says little: every pair whose second
     # effect is cheap to refit is scanned, the dearer ones only when they already rank well
@@ -394,25 +396,41 @@ def _scan_pairs(exps, pairs: list[Candidate], say, workers, floor2: float) -> Ca
     dear = [c for c in pairs[:4] if c.evals >= CHEAP_RUNS]
     if not cheap and not dear:
         return None
+
+    def fit_err(mdl: Effects) -> float:
+        return pooled(exps, "fit", mdl, weighted=True)[0]
+
+    model: Effects | None = None
     with ThreadPoolExecutor(max_workers=workers) as pool:
-        models = list(pool.map(lambda c: _profile_scan(exps, c.model, True), cheap))
-        if dear and (not models or min(pooled(exps, "fit", mdl, weighted=True)[0]
-                                       for mdl in models) ** 2 >= 1.5 * floor2):
-            models += list(pool.map(lambda c: _profile_scan(exps, c.model, False), dear))
-    models.sort(key=lambda mdl: pooled(exps, "fit", mdl, weighted=True)[0])
-    refined = [joint_refine(exps, mdl, check=False) for mdl in models[:2]]
-    refined = [r if pooled(exps, "fit", r, weighted=True)[0]
-               <= pooled(exps, "fit", mdl, weighted=True)[0] else mdl
-               for r, mdl in zip(refined, models, strict=False)]
-    model = backfit(exps, min(refined, key=lambda mdl: pooled(exps, "fit", mdl,
-                                                              weighted=True)[0]), sweeps=2)
-    model = shake(exps, model, floor2, workers)
+        models = list(pool.map(lambda c: _profile_scan(exps, c.model, True), cheap[:workers]))
+        if models:
+            model = _settle(exps, models, floor2, workers)
+        if model is None or fit_err(model) ** 2 >= 1.5 * floor2:
+            models += list(pool.map(lambda c: _profile_scan(exps, c.model, True),
+                                    cheap[workers:]))
+            if dear and (not models or min(fit_err(mdl) for mdl in models) ** 2 >= 1.5 * floor2):
+                models += list(pool.map(lambda c: _profile_scan(exps, c.model, False), dear))
+            rest = _settle(exps, models, floor2, workers)
+            model = rest if model is None or fit_err(rest) < fit_err(model) else model
     err = pooled(exps, "select", model, weighted=True)[0]
     say(f"  {_names(model)} scanned, refined, backfitted: select nrmse "
         f"{err:.4f}  {' '.join(_fmt(e.parameters) for e in model)}")
     last = model[-1]
     return Candidate(last.name, last.parameters, model[:-1], select_nrmse=err,
-                     fit_nrmse=pooled(exps, "fit", model, weighted=True)[0])
+                     fit_nrmse=fit_err(model))
+
+
+def _settle(exps, models: list[Effects], floor2: float, workers: int) -> Effects:
+    """The best two scanned pairs refined jointly, the better backfitted and shaken."""
+    def fit_err(mdl: Effects) -> float:
+        return pooled(exps, "fit", mdl, weighted=True)[0]
+
+    models = sorted(models, key=fit_err)
+    refined = [joint_refine(exps, mdl, check=False) for mdl in models[:2]]
+    refined = [r if fit_err(r) <= fit_err(mdl) else mdl
+               for r, mdl in zip(refined, models, strict=False)]
+    model = backfit(exps, min(refined, key=fit_err), sweeps=2)
+    return shake(exps, model, floor2, workers)
 
 
 CHEAP_RUNS = 100   # a second effect refitted in fewer model runs is scanned densely
