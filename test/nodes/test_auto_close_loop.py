@@ -276,12 +276,14 @@ def test_a_machine_with_its_accelerometer_elsewhere_scales_the_reading(tmp_path)
             t_set = time.monotonic()
             assert set_param(client, "machine_config", str(path)).successful
             wait_for(lambda: sim.machine_switches == 1, 10, "the switch")
-            n = len(probe.cycles)  # 0.24 s a cycle
-            wait_for(lambda: len(probe.cycles) >= n + 10, 15, "cycles after the switch")
-    before = max(a for t, a in accel if t < t_set)
-    # past what was computed ahead (under load, more than 0.5 s): what arrived after the
-    # sixth cycle since the switch
-    t_late = probe.cycles[n + 6][0]
-    after = max(a for t, a in accel if t > t_late)
+            before = max(a for t, a in accel if t < t_set)
+            # the probe takes the 2 kHz samples one an executor turn from a queue 10000 deep:
+            # under load what it takes can be seconds old, so the new reading is waited for,
+            # judged over 1200 samples at a time (0.6 s, 2.5 cycles)
+            wait_for(lambda: max(a for _, a in accel[-1200:]) > 1.5 * before, 20,
+                     "a reading from the accelerometer at its new radius")
+            n = len(accel)
+            wait_for(lambda: len(accel) >= n + 1200, 10, "2.5 cycles more")
+            after = max(a for _, a in accel[n:n + 1200])
     assert after == pytest.approx(2.0 * before, rel=0.05), (before, after)
     assert sim.R_a == pytest.approx(2.0 * m0.R_a)
