@@ -83,3 +83,40 @@ def test_an_unbalance_uncertainty_covers_the_twins_own_step():
         assert u[k] >= abs(m) * (1 - 1e-9), (k, u, moved)
     noise = math.sqrt(u["torque"] ** 2 - moved[0] ** 2)  # what the residual's covariance gives
     assert u["torque"] > 2 * noise, (u, moved)
+
+
+def test_shake_reaches_the_hole_beside_a_stopped_pair():
+    """A play and the unbalance that rattles it: the cost has narrow holes, and a pair 1 % off
+    in g3, 4 % in torque and 0.03 rad in phase sits on the hole's rim (the shared recordings'
+    S06 stopped at 0.034 on one machine, the truth beside it at 0.006). The shake's cloud and
+    refit reach the floor from there and move every parameter towards the truth; a model at
+    the floor is returned as it is."""
+    from ked_twin.analysis.selection import MODEL_FLOOR, shake
+
+    truth = {"g3": 0.0015, "torque": 0.5, "phase": 1.0}
+    rec = simulate(PlantConfig(rpm=200.0, cycles=6, seed=3, noise_rel=0.003),
+                   [{"name": "cam_backlash", "parameters": {"g3": truth["g3"]}},
+                    {"name": "rocker_unbalance", "parameters": {"torque": 0.5, "phase": 1.0}}])
+    exps, _ = experiments_of(make_recording(rec.t, rec.a_t, rec.tacho, "plant"),
+                             nominal().R_a, "plant")
+    attach_twins(exps, nominal(), lambda _s: None)
+    for e in exps:
+        e.ev.set_offset(0.0)
+
+    def pair(g3, torque, phase):
+        return (Effect("cam_backlash", {"g3": g3}),
+                Effect("rocker_unbalance", {"torque": torque, "phase": phase}))
+
+    def err(model):
+        return pooled(exps, "fit", model, weighted=True)[0]
+
+    start = pair(0.00152, 0.52, 1.03)
+    floor2 = MODEL_FLOOR**2
+    assert err(start) ** 2 > 1.5 * floor2, err(start)
+    out = shake(exps, start, floor2)
+    assert err(out) ** 2 < 1.5 * floor2, (err(start), err(out), out)
+    found = {**out[0].parameters, **out[1].parameters}
+    start_p = {**start[0].parameters, **start[1].parameters}
+    for k, v in truth.items():
+        assert abs(found[k] - v) < abs(start_p[k] - v), (k, found, start_p)
+    assert shake(exps, out, floor2) == out
