@@ -379,9 +379,9 @@ class ComparatorNode(Node):
         values.update(sorted(faults.items()))
         values.update({f"last {self.health.recent_s:.0f} s: {k}": v
                        for k, v in sorted(h.recent.items())})
-        self._send(self.pub_diag, msgs.diagnostic(msgs.status_name(self, "input"), LEVEL[h.level],
-                                              h.message, values,
-                                              self.get_clock().now().to_msg()))
+        self._send(self.pub_diag, msgs.diagnostic(
+            msgs.status_name(self, "input"), LEVEL[h.level], h.message, values,
+            self.get_clock().now().to_msg()))
         last_level, last_t = self._logged
         if h.level != last_level or (h.level != health.OK and now - last_t >= LOG_EVERY_S):
             log = self.get_logger()
