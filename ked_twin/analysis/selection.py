@@ -42,6 +42,8 @@ DARK_SHARE = 0.75      # ... and remove three quarters of it if it did not rank 
 PROMISING = 4          # round's best four (a friction increase under a lone backlash took
                        # 63 % of the impact's model error; under a cam bump, 80 % of its own)
 WELL_SHARE = 0.9       # a first effect that removes less is tried with every second
+STEP_FLOOR_MAX = 0.05  # a play's impacts move the twin 1-4 % at twice its steps; more is the
+                       # finer twin on another steady response (0.48 at 200 rpm on one machine)
 
 
 @dataclass
@@ -214,7 +216,13 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
     floor2_0 = floor2
     while len(real_of(chosen)) < MAX_EFFECTS:
         if real_of(chosen):  # what the effects taken add to the twin's own floor
-            floor2 = floor2_0 + step_floor2(exps, chosen)
+            step2 = step_floor2(exps, chosen)
+            if step2 > STEP_FLOOR_MAX**2:  # another branch at twice the steps, not a step error
+                say(f"  the twin at twice its steps with {_names(real_of(chosen))} moved "
+                    f"{math.sqrt(step2):.4f} (another steady response): its step sensitivity "
+                    f"taken as {STEP_FLOOR_MAX}")
+                step2 = STEP_FLOOR_MAX**2
+            floor2 = floor2_0 + step2
             say(f"  floor with {_names(real_of(chosen))}: "
                 f"{math.sqrt(floor2):.4f} (the twin's own step sensitivity with them)")
         if cur**2 < 1.5 * floor2:
