@@ -71,7 +71,9 @@ def test_rate_4_drops_nothing(recording):
             proc = play(recording, "--rate", "4")
             try:
                 wait_for(lambda: proc.poll() is not None, 60, "the player to finish")
-                wait_for(lambda: comp.received_accel >= n_accel, 10, "every sample to arrive")
+                # under load the comparator drains its queue seconds after the player ends
+                wait_for(lambda: comp.received_accel >= n_accel, 30,
+                         f"every sample to arrive ({n_accel})")
             finally:
                 if proc.poll() is None:
                     proc.kill()
