@@ -102,6 +102,11 @@ def nrmse(meas: np.ndarray, pred: np.ndarray) -> float:
     return float(np.sqrt(np.mean((meas - pred) ** 2)) / np.sqrt(np.mean(meas**2)))
 
 
+def _fit_err(exps: list[Experiment], effects: Effects) -> float:
+    """The effects' pooled, weighted NRMSE on the fit cycles (what every search minimizes)."""
+    return pooled(exps, "fit", effects, weighted=True)[0]
+
+
 def pooled(exps: list[Experiment], part: str, effects: Effects,
            weighted: bool = False) -> tuple[float, float]:
     """(nrmse, rms error rad/s^2) over one part of every experiment together; weighted: each
@@ -160,7 +165,7 @@ def fit_candidate(exps: list[Experiment], name: str, base: Effects) -> Candidate
         return Candidate(name, {}, base, seconds=time.perf_counter() - t0,
                          error=f"{type(err).__name__}: {err}")
     c = Candidate(name, params, base)
-    c.fit_nrmse = pooled(exps, "fit", c.model, weighted=True)[0]
+    c.fit_nrmse = _fit_err(exps, c.model)
     c.select_nrmse = pooled(exps, "select", c.model, weighted=True)[0]
     c.seconds, c.evals = time.perf_counter() - t0, ev.evals - e0
     return c
@@ -365,7 +370,7 @@ def _offset_refits(exps: list[Experiment], fits: list[Candidate], say: Callable[
         say(f"  {c.name:20s} with the offset refitted ({_fmt(model[0].parameters)}): select "
             f"nrmse {err:.4f}  ({time.perf_counter() - t0:.2f} s) {_fmt(model[1].parameters)}")
         return Candidate(c.name, model[1].parameters, model[:1], select_nrmse=err,
-                         fit_nrmse=pooled(exps, "fit", model, weighted=True)[0],
+                         fit_nrmse=_fit_err(exps, model),
                          seconds=c.seconds + off.seconds + time.perf_counter() - t0,
                          evals=c.evals + off.evals)  # the backfit's own runs are not counted
 
@@ -405,39 +410,37 @@ def _scan_pairs(exps, pairs: list[Candidate], say, workers, floor2: float) -> Ca
     if not cheap and not dear:
         return None
 
-    def fit_err(mdl: Effects) -> float:
-        return pooled(exps, "fit", mdl, weighted=True)[0]
+    def above_floor(mdl: Effects) -> bool:
+        return _fit_err(exps, mdl) ** 2 >= 1.5 * floor2
 
     model: Effects | None = None
     with ThreadPoolExecutor(max_workers=workers) as pool:
         models = list(pool.map(lambda c: _profile_scan(exps, c.model, True), cheap[:workers]))
         if models:
             model = _settle(exps, models, floor2, workers)
-        if model is None or fit_err(model) ** 2 >= 1.5 * floor2:
+        if model is None or above_floor(model):
             models += list(pool.map(lambda c: _profile_scan(exps, c.model, True),
                                     cheap[workers:]))
-            if dear and (not models or min(fit_err(mdl) for mdl in models) ** 2 >= 1.5 * floor2):
+            if dear and all(above_floor(mdl) for mdl in models):
                 models += list(pool.map(lambda c: _profile_scan(exps, c.model, False), dear))
             rest = _settle(exps, models, floor2, workers)
-            model = rest if model is None or fit_err(rest) < fit_err(model) else model
+            if model is None or _fit_err(exps, rest) < _fit_err(exps, model):
+                model = rest
     err = pooled(exps, "select", model, weighted=True)[0]
     say(f"  {_names(model)} scanned, refined, backfitted: select nrmse "
         f"{err:.4f}  {' '.join(_fmt(e.parameters) for e in model)}")
     last = model[-1]
     return Candidate(last.name, last.parameters, model[:-1], select_nrmse=err,
-                     fit_nrmse=fit_err(model))
+                     fit_nrmse=_fit_err(exps, model))
 
 
 def _settle(exps, models: list[Effects], floor2: float, workers: int) -> Effects:
     """The best two scanned pairs refined jointly, the better backfitted and shaken."""
-    def fit_err(mdl: Effects) -> float:
-        return pooled(exps, "fit", mdl, weighted=True)[0]
-
-    models = sorted(models, key=fit_err)
+    models = sorted(models, key=lambda mdl: _fit_err(exps, mdl))
     refined = [joint_refine(exps, mdl, check=False) for mdl in models[:2]]
-    refined = [r if fit_err(r) <= fit_err(mdl) else mdl
+    refined = [r if _fit_err(exps, r) <= _fit_err(exps, mdl) else mdl
                for r, mdl in zip(refined, models, strict=False)]
-    model = backfit(exps, min(refined, key=fit_err), sweeps=2)
+    model = backfit(exps, min(refined, key=lambda mdl: _fit_err(exps, mdl)), sweeps=2)
     return shake(exps, model, floor2, workers)
 
 
@@ -457,7 +460,7 @@ def _profile_scan(exps: list[Experiment], model: Effects, cheap: bool = False) -
     if len(real) != 2:
         return model
     first, second = real
-    best: tuple[float, Effects] = (pooled(exps, "fit", model, weighted=True)[0], model)
+    best: tuple[float, Effects] = (_fit_err(exps, model), model)
     scored: list[tuple[float, Effects]] = []
     for scaled in _resized(first, DENSE if cheap else COARSE):
         under = (*nuis, scaled)
@@ -467,7 +470,7 @@ def _profile_scan(exps: list[Experiment], model: Effects, cheap: bool = False) -
         else:
             cand = (*under, *joint_refine(exps, (second,), under, max_nfev=6 if cheap else 12,
                                           check=False, polished=False))
-        scored.append((pooled(exps, "fit", cand, weighted=True)[0], cand))
+        scored.append((_fit_err(exps, cand), cand))
     scored.sort(key=lambda x: x[0])
     if cheap:
         refits = [fit_candidate(exps, second.name, cand[:-1]) for _, cand in scored[:4]]
@@ -493,16 +496,16 @@ def _rescan_alone(exps: list[Experiment], model: Effects) -> Effects:
     has narrow holes, and a fit can stop beside one)."""
     nuis = tuple(e for e in model if e.name in fx.NUISANCE)
     (first,) = real_of(model)
-    best = (pooled(exps, "fit", model, weighted=True)[0], model)
+    best = (_fit_err(exps, model), model)
     for scaled in _resized(first, DENSE):
         cand = (*nuis, scaled)
-        err = pooled(exps, "fit", cand, weighted=True)[0]
+        err = _fit_err(exps, cand)
         if err < best[0]:
             best = (err, cand)
     if best[1] is model:
         return model
     refined = (*nuis, *joint_refine(exps, real_of(best[1]), nuis, check=False))
-    return min((best[1], refined), key=lambda m: pooled(exps, "fit", m, weighted=True)[0])
+    return min((best[1], refined), key=lambda m: _fit_err(exps, m))
 
 
 def _names(effects: Effects) -> str:
@@ -524,7 +527,7 @@ def backfit(exps: list[Experiment], effects: Effects, sweeps: int = 4) -> Effect
     that interact (a backlash and what it rattles against) are found together, not one at a
     time (a first effect fitted alone absorbs part of the second)."""
     model = tuple(effects)
-    cur = pooled(exps, "fit", model, weighted=True)[0]
+    cur = _fit_err(exps, model)
     best = (cur, model)
     for _ in range(sweeps):
         prev = cur
@@ -559,12 +562,17 @@ def _pack(effects: Effects) -> tuple[list[float], list[float], list[float]]:
         for k in _free(e):
             v = e.parameters[k]
             a, c = b[k]
-            if fx.SPECS[e.name].params[[p.name for p in fx.SPECS[e.name].params].index(k)].angle:
+            if _spec(e.name, k).angle:
                 a, c = v - (c - a) / 12, v + (c - a) / 12
             x.append(float(np.clip(v, a, c)))
             lo.append(a)
             hi.append(c)
     return x, lo, hi
+
+
+def _spec(name: str, key: str) -> fx.Param:
+    """The declared parameter `key` of effect `name`."""
+    return next(p for p in fx.SPECS[name].params if p.name == key)
 
 
 def _unpack(effects: Effects, x) -> Effects:
@@ -618,7 +626,7 @@ def shake(exps: list[Experiment], effects: Effects, floor2: float,
     nuis = tuple(e for e in model if e.name in fx.NUISANCE)
     if len(real) < 2:
         return model
-    cur = pooled(exps, "fit", model, weighted=True)[0]
+    cur = _fit_err(exps, model)
     rng = np.random.default_rng(0)
     for _ in range(SHAKE_ROUNDS):
         if cur**2 < 1.5 * floor2:
@@ -629,13 +637,13 @@ def shake(exps: list[Experiment], effects: Effects, floor2: float,
                       lo, hi)
 
         def cost(x, real=real):
-            return pooled(exps, "fit", (*nuis, *_unpack(real, x)), weighted=True)[0]
+            return _fit_err(exps, (*nuis, *_unpack(real, x)))
 
         with ThreadPoolExecutor(max_workers=workers) as pool:
             costs = list(pool.map(cost, pts))
         start = _unpack(real, pts[int(np.argmin(costs))])
         tried = (*nuis, *joint_refine(exps, start, nuis, check=False))
-        err = pooled(exps, "fit", tried, weighted=True)[0]
+        err = _fit_err(exps, tried)
         if err >= cur:
             break
         model, real, cur = tried, real_of(tried), err
@@ -644,7 +652,7 @@ def shake(exps: list[Experiment], effects: Effects, floor2: float,
 
 def _box(name: str, key: str, value: float) -> float:
     """The half-width of shake's box for one parameter."""
-    spec = next(p for p in fx.SPECS[name].params if p.name == key)
+    spec = _spec(name, key)
     if spec.angle:
         return SHAKE_BOX if spec.unit == "rad" else SHAKE_DEG
     return SHAKE_BOX * max(abs(value), 1e-3 * (spec.hi - spec.lo))

@@ -10,6 +10,14 @@ from ked_twin.model.machine import nominal
 from ked_twin.plant.plant import PlantConfig, simulate
 
 
+def _experiments(rec):
+    """A plant recording's experiments, each with its twin on the closest branch."""
+    exps, _ = experiments_of(make_recording(rec.t, rec.a_t, rec.tacho, "plant"),
+                             nominal().R_a, "plant")
+    attach_twins(exps, nominal(), lambda _s: None)
+    return exps
+
+
 def test_profile_scan_moves_the_first_size_with_an_offset_underneath():
     """A process load and an unbalance, the load given 1.5x its torque: the scan of the first
     effect's size brings it back towards the truth with the unbalance refitted on each,
@@ -19,9 +27,7 @@ def test_profile_scan_moves_the_first_size_with_an_offset_underneath():
     rec = simulate(PlantConfig(rpm=280.0, cycles=6, seed=71, noise_rel=0.003),
                    [{"name": "process_load", "parameters": load},
                     {"name": "rocker_unbalance", "parameters": {"torque": 0.6, "phase": 1.0}}])
-    exps, _ = experiments_of(make_recording(rec.t, rec.a_t, rec.tacho, "plant"),
-                             nominal().R_a, "plant")
-    attach_twins(exps, nominal(), lambda _s: None)
+    exps = _experiments(rec)
     off = Effect("tacho_offset", {"deg": 0.0})
     wrong = 1.5 * load["torque"]
     model = (off, Effect("process_load", {**load, "torque": wrong}),
@@ -47,9 +53,7 @@ def test_a_play_raises_the_floor_and_an_unbalance_does_not():
     g3 = 0.00226
     rec = simulate(PlantConfig(rpm=259.0, cycles=6, seed=9, noise_rel=0.003),
                    [{"name": "cam_backlash", "parameters": {"g3": g3}}])
-    exps, _ = experiments_of(make_recording(rec.t, rec.a_t, rec.tacho, "plant"),
-                             nominal().R_a, "plant")
-    attach_twins(exps, nominal(), lambda _s: None)
+    exps = _experiments(rec)
     play = step_floor2(exps, (Effect("cam_backlash", {"g3": g3}),))
     unbalance = step_floor2(exps, (Effect("rocker_unbalance", {"torque": 0.9, "phase": 2.1}),))
     assert math.sqrt(play) > 0.3 * MODEL_FLOOR, play
@@ -97,9 +101,7 @@ def test_shake_reaches_the_hole_beside_a_stopped_pair():
     rec = simulate(PlantConfig(rpm=200.0, cycles=6, seed=3, noise_rel=0.003),
                    [{"name": "cam_backlash", "parameters": {"g3": truth["g3"]}},
                     {"name": "rocker_unbalance", "parameters": {"torque": 0.5, "phase": 1.0}}])
-    exps, _ = experiments_of(make_recording(rec.t, rec.a_t, rec.tacho, "plant"),
-                             nominal().R_a, "plant")
-    attach_twins(exps, nominal(), lambda _s: None)
+    exps = _experiments(rec)
     for e in exps:
         e.ev.set_offset(0.0)
 
