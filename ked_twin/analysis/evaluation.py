@@ -28,6 +28,9 @@ TWO_PI = 2.0 * math.pi
 # independent nominal machine (the plant, tanh friction) 10 give 0.7 % NRMSE, 20 give 0.3-0.5 %
 # (the rest is the regularization itself), at little cost: the shooting dominates
 STEPS = 20
+NEWTON_TOL = 1e-3      # a fit's shooting: cycles that repeat to 0.1 % ...
+NEWTON_TOL_MAX = 5e-3  # ... or as well as the branch's own, up to 0.5 %
+STALL_TOL = 3e-3       # below this, a step that no longer helps is the scheme's jitter
 
 
 def grid_size(rpm: float, fs: float) -> int:
@@ -67,7 +70,8 @@ class Evaluator:
 
     def __init__(self, m: Machine, rpm: float, n: int, branch: Branch | None = None,
                  offset: float = 0.0, branches: list[Branch] | None = None,
-                 lowpass: int | None = None, steps: int = STEPS):
+                 lowpass: int | None = None, steps: int = STEPS,
+                 coarse: Evaluator | None = None):
         self.m, self.rpm, self.n, self.offset = m, rpm, n, offset
         self.lowpass, self.steps = lowpass, steps
         self.own: Effects = fx.from_machine(m)
@@ -80,6 +84,8 @@ class Evaluator:
         self.x0 = branch.x0
         self._jac: np.ndarray | None = None  # the cycle map's at the branch (shared by fits)
         self._finer: Evaluator | None = None
+        self._coarse = coarse  # a finer twin starts each solve where this one's ended
+        self._starts: dict[tuple, np.ndarray] = {(): branch.x0}
         self.evals = 0
         self._cache: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._columns: dict[tuple, np.ndarray] = {}
@@ -95,6 +101,13 @@ class Evaluator:
     @property
     def nominal_change(self) -> float:
         return self.branch.change
+
+    @property
+    def newton_tol(self) -> float:
+        """Cycle change at which a fit's shooting stops: the branch's own repeat, as a fit's
+        machine is a small change of the branch's and repeats no better (at 124.7 rpm the branch
+        repeats to 0.6-0.8 %: Newton to 0.1 % stalled at 0.2 % and spent 30 cycles a solve)."""
+        return min(max(NEWTON_TOL, self.nominal_change), NEWTON_TOL_MAX)
 
     def set_offset(self, offset: float) -> None:
         """Re-align to a tachometer at cam angle `offset` rad (cheap: no model run)."""
@@ -119,25 +132,41 @@ class Evaluator:
             out = self.rows(dyn)
         else:
             m2, p, nodes = fx.apply(self.m, self.rpm, self.own + dyn)
-            ss = steady_state(m2, self.rpm, p=p, tab=nodes, x0=self.x0, max_newton=6,
+            x0 = self._start(dyn)
+            ss = steady_state(m2, self.rpm, p=p, tab=nodes, x0=x0, max_newton=6,
                               check_cycles=2, steps_per_period=self.steps,
-                              jacobian=self.jacobian())
+                              jacobian=self.jacobian(), newton_tol=self.newton_tol,
+                              stall_tol=STALL_TOL)
             if ss.change > max(5e-3, 3 * self.nominal_change):
-                ss = _better(ss, m2, self.rpm, p, nodes, self.x0, self.steps)
+                ss = _better(ss, m2, self.rpm, p, nodes, x0, self.steps)
             out = ss.cycle
+            if len(self._starts) > 4096:
+                self._starts = {(): self.x0}
+            self._starts[key] = ss.x0
         if len(self._rows) > 4096:
             self._rows = {(): self._rows[()]}
         self._rows[key] = out
         return out
 
+    def _start(self, effects: Effects) -> np.ndarray:
+        """Where a solve with the effects starts: the branch's state, or for a finer twin the
+        state its coarse twin settled on with the same effects (from the branch's own state, a
+        play's impacts can carry the finer twin to another steady response, and its move is
+        then not a step sensitivity)."""
+        if self._coarse is None:
+            return self.x0
+        self._coarse.rows(effects)
+        return self._coarse._starts.get(_key(effects), self.x0)
+
     def finer(self) -> Evaluator:
-        """This evaluator at twice the integration steps, on the same branch and tachometer: how
-        far the twin's answer moves with its own step is a floor under how well it can match
-        an independent machine (a few per mille; a few percent where impacts rattle)."""
+        """This evaluator at twice the integration steps, on the same branch and tachometer, each
+        solve started where this one's ended: how far the twin's answer moves with its own step
+        is a floor under how well it can match an independent machine (a few per mille; a few
+        percent where impacts rattle)."""
         if self._finer is None:
             self._finer = Evaluator(self.m, self.rpm, self.n, branch=self.branch,
                                     branches=self.branches, offset=self.offset,
-                                    lowpass=self.lowpass, steps=2 * self.steps)
+                                    lowpass=self.lowpass, steps=2 * self.steps, coarse=self)
         if self._finer.offset != self.offset:
             self._finer.set_offset(self.offset)
         return self._finer

@@ -505,7 +505,7 @@ def steady_state(m: Machine, rpm: float, p: np.ndarray | None = None,
                  warmup_cycles: int = 4, x0: np.ndarray | None = None,
                  max_newton: int = 12, check_cycles: int = 6,
                  steps_per_period: float = STEPS_PER_PERIOD, multiple_of: int = 1,
-                 jacobian: np.ndarray | None = None) -> SteadyState:
+                 jacobian: np.ndarray | None = None, stall_tol: float = 0.0) -> SteadyState:
     """Find the periodic state by shooting (Newton on the one-cycle map), then verify it.
 
     The low modes are almost undamped, so waiting for the transient costs tens of seconds of
@@ -524,7 +524,9 @@ def steady_state(m: Machine, rpm: float, p: np.ndarray | None = None,
     jacobian: the cycle map's Jacobian minus I near x0 (cycle_jacobian; a fit passes its
     branch's): Newton steps start from it, updated by Broyden, and ten perturbed cycles compute
     a fresh one only where a step with it does not halve the cycle change. The check reuses the
-    two cycles the last step already ran.
+    two cycles the last step already ran. stall_tol: with a given jacobian, a cycle change
+    below it that a step with the carried-over Jacobian no longer reduces is taken as the
+    scheme's own jitter (a fresh Jacobian and a longer line search only stall there too).
     """
     sim = make_sim(m, rpm, p, tab, steps_per_period, multiple_of)
     n = round(sim.period / sim.dt)
@@ -591,6 +593,8 @@ def steady_state(m: Machine, rpm: float, p: np.ndarray | None = None,
                 break
             lam *= 0.5
         else:
+            if not fresh and best < stall_tol:  # the scheme's own jitter
+                break
             if not fresh:  # a carried-over Jacobian misled the step: compute one here
                 Jm = None
                 continue

@@ -150,3 +150,36 @@ def test_a_carried_jacobian_lands_on_the_fresh_solves_cycle():
         ss = steady_state(m2, rpm, jacobian=jac, **kw)
         assert ss.change < 1e-3
         assert cycle_change(ss.cycle[:, C["ddgamma5"]], acc) < 2e-3
+
+
+def test_a_stalled_warm_start_stops_at_the_schemes_jitter(monkeypatch):
+    """With stall_tol, a warm-started solve whose cycles repeat to the scheme's own jitter
+    and that a step with the carried-over Jacobian no longer improves stops there: fewer
+    cycles run (no fresh Jacobian, no long line search), and the cycle is the one the full
+    effort reaches, within that jitter."""
+    from ked_twin.analysis.evaluation import STEPS
+    from ked_twin.model import effects as fx
+    from ked_twin.model.integrate import Sim, cycle_jacobian
+
+    rpm = 251.3
+    base = steady_state(M, rpm, steps_per_period=STEPS)
+    J = cycle_jacobian(M, rpm, base.x0, steps_per_period=STEPS)
+    m2, p, tab = fx.apply(M, rpm, (fx.Effect("rocker_unbalance", {"torque": 1.0, "phase": 2.0}),))
+    runs = []
+    real = Sim.run
+
+    def counted(self, n, stride=1):
+        runs.append(n)
+        return real(self, n, stride)
+
+    monkeypatch.setattr(Sim, "run", counted)
+    out = {}
+    for stall in (0.0, 3e-3):
+        runs.clear()
+        # a Newton tolerance below the jitter: every step after the first stalls
+        ss = steady_state(m2, rpm, p=p, tab=tab, x0=base.x0, max_newton=6, check_cycles=2,
+                          steps_per_period=STEPS, jacobian=J, newton_tol=1e-5, stall_tol=stall)
+        out[stall] = (len(runs), ss.change, ss.cycle[:, C["ddgamma5"]])
+    assert out[3e-3][0] < out[0.0][0], (out[3e-3][0], out[0.0][0])
+    assert out[3e-3][1] < 3e-3
+    assert cycle_change(out[3e-3][2], out[0.0][2]) < 3e-3
