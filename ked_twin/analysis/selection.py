@@ -4,7 +4,8 @@ Cycles of each experiment (one speed of one recording) are split in time order t
 the fit cycles fit the candidates, the select cycles choose among them, the evaluated cycles
 report the error and are used for nothing else. An effect is added only if, on the select
 cycles, it removes at least half of the current model's mean-square error above the floor
-(the measured cycle-to-cycle spread plus the twin's own floor against a real machine); when no
+(the measured cycle-to-cycle spread, the twin's own, and its floor against a real machine:
+a twin whose cycle repeats to 0.8 % near a bifurcation matches no better); when no
 single effect does but one removes a fifth, pairs of effects are tried (a worn machine rarely
 has one fault), and so they are where the first removes half but not nine tenths (a play fitted
 without the unbalance that rattles it takes a wrong size, and what it rattles against does not
@@ -42,6 +43,7 @@ DARK_SHARE = 0.75      # ... and remove three quarters of it if it did not rank 
 PROMISING = 4          # round's best four (a friction increase under a lone backlash took
                        # 63 % of the impact's model error; under a cam bump, 80 % of its own)
 WELL_SHARE = 0.9       # a first effect that removes less is tried with every second
+OWN_REPEAT_MAX = 0.01  # the twin's own cycle-to-cycle change joins the floor, up to this
 STEP_FLOOR_MAX = 0.05  # a play's impacts move the twin 1-4 % at twice its steps; more is the
                        # finer twin on another steady response (0.48 at 200 rpm on one machine)
 
@@ -205,7 +207,8 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
            progress: Callable[[str], None] | None = None, workers: int = 2) -> Selection:
     """Forward selection (module docstring) over the experiments' select cycles."""
     say = progress or (lambda s: print(s, file=sys.stderr))
-    floor2 = float(np.mean([e.spread**2 for e in exps])) + MODEL_FLOOR**2
+    floor2 = float(np.mean([e.spread**2 + min(e.ev.nominal_change, OWN_REPEAT_MAX)**2
+                            for e in exps])) + MODEL_FLOOR**2
     floor = math.sqrt(floor2)
     if any(not e.ev.nominal_periodic and e.spread > NO_REPEAT_SPREAD for e in exps):
         return Selection((), "no repeating cycle at this speed: the machine's cycles differ by "
