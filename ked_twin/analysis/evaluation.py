@@ -120,8 +120,10 @@ class Evaluator:
         """The branch's cycle seen from a tachometer at `offset` rad (for the offset search)."""
         return self.predict_at((), offset)
 
-    def rows(self, effects: Effects) -> np.ndarray:
-        """One steady cycle (rows of COLS) of the machine with effects, on this branch."""
+    def rows(self, effects: Effects, near: Effects | None = None) -> np.ndarray:
+        """One steady cycle (rows of COLS) of the machine with effects, on this branch; near:
+        a model already solved here whose settled state the solve starts from (a fit's local
+        search: its points are small changes of the start's machine, not of the branch's)."""
         key = _key(effects)
         hit = self._rows.get(key)
         if hit is not None:
@@ -129,10 +131,10 @@ class Evaluator:
         self.evals += 1
         dyn = tuple(e for e in effects if e.name not in fx.MEASUREMENT)
         if _key(dyn) != key:
-            out = self.rows(dyn)
+            out = self.rows(dyn, near)
         else:
             m2, p, nodes = fx.apply(self.m, self.rpm, self.own + dyn)
-            x0 = self._start(dyn)
+            x0 = self._start(dyn, near)
             ss = steady_state(m2, self.rpm, p=p, tab=nodes, x0=x0, max_newton=6,
                               check_cycles=2, steps_per_period=self.steps,
                               jacobian=self.jacobian(), newton_tol=self.newton_tol,
@@ -148,13 +150,17 @@ class Evaluator:
         self._rows[key] = out
         return out
 
-    def _start(self, effects: Effects) -> np.ndarray:
-        """Where a solve with the effects starts: the branch's state, or for a finer twin the
-        state its coarse twin settled on with the same effects (from the branch's own state, a
-        play's impacts can carry the finer twin to another steady response, and its move is
-        then not a step sensitivity)."""
+    def _start(self, effects: Effects, near: Effects | None = None) -> np.ndarray:
+        """Where a solve with the effects starts: the branch's state, or near's settled one,
+        or for a finer twin the state its coarse twin settled on with the same effects (from
+        the branch's own state, a play's impacts can carry the finer twin to another steady
+        response, and its move is then not a step sensitivity)."""
         if self._coarse is None:
-            return self.x0
+            if near is None:
+                return self.x0
+            dyn = tuple(e for e in near if e.name not in fx.MEASUREMENT)
+            self.rows(dyn)
+            return self._starts.get(_key(dyn), self.x0)
         self._coarse.rows(effects)
         return self._coarse._starts.get(_key(effects), self.x0)
 
@@ -179,13 +185,15 @@ class Evaluator:
             self._jac = cycle_jacobian(m0, self.rpm, self.x0, p, nodes, self.steps)
         return self._jac
 
-    def predict_all(self, effects: Effects) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(a_t / R_a, gamma5, cam angle) on the grid with the effects added."""
+    def predict_all(self, effects: Effects, near: Effects | None = None
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(a_t / R_a, gamma5, cam angle) on the grid with the effects added (solved from
+        near's settled state where given, see rows)."""
         key = _key(effects)
         hit = self._cache.get(key)
         if hit is None:
-            acc, g5, cam = align(self.rows(effects), self.rpm, self.offset + _extra(effects),
-                                 self.n)
+            acc, g5, cam = align(self.rows(effects, near), self.rpm,
+                                 self.offset + _extra(effects), self.n)
             a = fx.measure(self.own + tuple(effects), g5, acc, self.m.R_a) / self.m.R_a
             a = lowpass(a, self.lowpass)
             if len(self._cache) > 4096:
@@ -193,9 +201,10 @@ class Evaluator:
             hit = self._cache[key] = (a, g5, cam)
         return hit
 
-    def predict(self, effects: Effect | Effects | None) -> np.ndarray:
+    def predict(self, effects: Effect | Effects | None, near: Effects | None = None
+                ) -> np.ndarray:
         """What the accelerometer reads / R_a (rad/s^2) with the effects added."""
-        return self.predict_all(fx.as_effects(effects))[0]
+        return self.predict_all(fx.as_effects(effects), near)[0]
 
     def predict_at(self, effects: Effects, offset: float) -> np.ndarray:
         """predict() seen from a tachometer at another offset (no cache: the offset search)."""
@@ -247,12 +256,15 @@ class FitView(Protocol):
 
     def features(self, fn: Callable[[View], np.ndarray]) -> np.ndarray: ...
 
+    def near(self, effect: Effect) -> FitView: ...
+
 
 class View:
-    """An evaluator with effects already underneath: predict(e) is the model with base + e."""
+    """An evaluator with effects already underneath: predict(e) is the model with base + e,
+    solved from the branch's state or, in a view near(e0), from base + e0's."""
 
-    def __init__(self, ev: Evaluator, base: Effects = ()):
-        self.ev, self.base = ev, tuple(base)
+    def __init__(self, ev: Evaluator, base: Effects = (), start: Effects | None = None):
+        self.ev, self.base, self.start = ev, tuple(base), start
         self.m = ev.m
         self.nominal, self.gamma5, self.alpha2 = ev.predict_all(self.base)
 
@@ -264,10 +276,19 @@ class View:
         """fn(view) -> regressor on this grid (the fitters' cheap screens)."""
         return fn(self)
 
-    def predict(self, effect: Effect | Effects | None) -> np.ndarray:
+    def _with(self, effect: Effect | Effects | None) -> Effects:
         added = tuple(e for e in fx.as_effects(effect))
         names = {e.name for e in added}
-        return self.ev.predict(tuple(e for e in self.base if e.name not in names) + added)
+        return tuple(e for e in self.base if e.name not in names) + added
+
+    def predict(self, effect: Effect | Effects | None) -> np.ndarray:
+        return self.ev.predict(self._with(effect), self.start)
+
+    def near(self, effect: Effect) -> View:
+        """This view, its solves started from the settled state of base + effect."""
+        start = self._with(effect)
+        self.ev.predict(start, self.start)
+        return View(self.ev, self.base, start)
 
 
 class Stack:
@@ -294,3 +315,6 @@ class Stack:
 
     def features(self, fn: Callable[[View], np.ndarray]) -> np.ndarray:
         return self._cat([fn(v) for v in self.views])
+
+    def near(self, effect: Effect) -> Stack:
+        return Stack([v.near(effect) for v in self.views], self.scales)

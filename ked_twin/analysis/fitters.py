@@ -97,9 +97,12 @@ def _lsq_abs(f, u0, step, max_nfev):
 def refine(ev: FitView, target: np.ndarray, name: str, names: list[str], x0: list[float],
            lo: list[float], hi: list[float], fixed: dict[str, float],
            max_nfev: int = 30) -> dict[str, float]:
-    """Least squares on the full model from x0, within bounds; fixed parameters stay."""
+    """Least squares on the full model from x0, within bounds; fixed parameters stay. Each
+    point is solved from x0's settled state (a local search: small changes of that machine)."""
     def params(x):
         return {**fixed, **dict(zip(names, (float(v) for v in x), strict=True))}
+
+    ev = ev.near(Effect(name, params(x0)))
 
     def resid(x):
         return (ev.predict(Effect(name, params(x))) - target) / math.sqrt(target.size)
@@ -414,6 +417,7 @@ def fit_process_load(ev: FitView, target: np.ndarray) -> dict[str, float]:
     top += [{**p, e: j} for p in top[:3] for e in ("from_deg", "to_deg") for j in jumps
             if abs((j - p[e] + 180) % 360 - 180) < 30]
     best = min(top, key=lambda p: sse(ev, target, "process_load", p))
+    ev = ev.near(Effect("process_load", best))  # what follows moves the best window a little
     # an edge switches T/J5 of acceleration on or off and the rocker rings from it: the cost
     # ripples with the ringing period (a few degrees), so the edges are scanned finely
     q = dict(best)

@@ -31,3 +31,32 @@ def test_the_finer_twin_starts_where_the_coarse_one_settled(monkeypatch):
     ev.finer().predict(model)
     assert np.allclose(starts[-1], coarse_end)
     assert ev.finer().steps == 2 * ev.steps
+
+
+def test_a_view_near_a_model_solves_from_its_settled_state(monkeypatch):
+    """A fit's local search (View.near) solves each point from the settled state of the model
+    it searches around, and reaches the cycle a solve from the branch reaches; a plain view
+    solves from the branch."""
+    from ked_twin.analysis.evaluation import View
+    from ked_twin.model.integrate import cycle_change
+
+    starts, settled = [], []
+    real = evaluation.steady_state
+
+    def spy(*a, **k):
+        ss = real(*a, **k)
+        starts.append(np.array(k["x0"]))
+        settled.append(ss.x0.copy())
+        return ss
+
+    monkeypatch.setattr(evaluation, "steady_state", spy)
+    ev = Evaluator(nominal(), 251.3, 512)
+    load = {"torque": 1.0, "from_deg": 200.0, "to_deg": 250.0}
+    view = View(ev).near(Effect("process_load", load))
+    centre = settled[-1]
+    moved = Effect("process_load", {**load, "to_deg": 252.0})
+    a = view.predict(moved)
+    assert np.allclose(starts[-1], centre)
+    b = Evaluator(nominal(), 251.3, 512).predict(moved)  # from the branch, in a fresh twin
+    assert np.allclose(starts[-1], ev.x0)
+    assert cycle_change(a, b) < 3e-3
