@@ -30,7 +30,8 @@ TWO_PI = 2.0 * math.pi
 STEPS = 20
 NEWTON_TOL = 1e-3      # a fit's shooting: cycles that repeat to 0.1 % ...
 NEWTON_TOL_MAX = 5e-3  # ... or as well as the branch's own, up to 0.5 %
-STALL_TOL = 3e-3       # below this, a step that no longer helps is the scheme's jitter
+STALL_TOL = 1.5e-3     # below this, a step that no longer helps is the scheme's jitter (3e-3
+#                        moved an unbalance fit 1.6 % along its flat valley, 1.5e-3 0.2 %)
 
 
 def grid_size(rpm: float, fs: float) -> int:
@@ -70,8 +71,7 @@ class Evaluator:
 
     def __init__(self, m: Machine, rpm: float, n: int, branch: Branch | None = None,
                  offset: float = 0.0, branches: list[Branch] | None = None,
-                 lowpass: int | None = None, steps: int = STEPS,
-                 coarse: Evaluator | None = None):
+                 lowpass: int | None = None, steps: int = STEPS):
         self.m, self.rpm, self.n, self.offset = m, rpm, n, offset
         self.lowpass, self.steps = lowpass, steps
         self.own: Effects = fx.from_machine(m)
@@ -84,7 +84,6 @@ class Evaluator:
         self.x0 = branch.x0
         self._jac: np.ndarray | None = None  # the cycle map's at the branch (shared by fits)
         self._finer: Evaluator | None = None
-        self._coarse = coarse  # a finer twin starts each solve where this one's ended
         self._starts: dict[tuple, np.ndarray] = {(): branch.x0}
         self.evals = 0
         self._cache: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
@@ -134,7 +133,7 @@ class Evaluator:
             out = self.rows(dyn, near)
         else:
             m2, p, nodes = fx.apply(self.m, self.rpm, self.own + dyn)
-            x0 = self._start(dyn, near)
+            x0 = self._start(near)
             ss = steady_state(m2, self.rpm, p=p, tab=nodes, x0=x0, max_newton=6,
                               check_cycles=2, steps_per_period=self.steps,
                               jacobian=self.jacobian(), newton_tol=self.newton_tol,
@@ -150,29 +149,24 @@ class Evaluator:
         self._rows[key] = out
         return out
 
-    def _start(self, effects: Effects, near: Effects | None = None) -> np.ndarray:
-        """Where a solve with the effects starts: the branch's state, or near's settled one,
-        or for a finer twin the state its coarse twin settled on with the same effects (from
-        the branch's own state, a play's impacts can carry the finer twin to another steady
-        response, and its move is then not a step sensitivity)."""
-        if self._coarse is None:
-            if near is None:
-                return self.x0
-            dyn = tuple(e for e in near if e.name not in fx.MEASUREMENT)
-            self.rows(dyn)
-            return self._starts.get(_key(dyn), self.x0)
-        self._coarse.rows(effects)
-        return self._coarse._starts.get(_key(effects), self.x0)
+    def _start(self, near: Effects | None) -> np.ndarray:
+        """Where a solve with the effects starts: near's settled state, else the branch's."""
+        if near is None:
+            return self.x0
+        dyn = tuple(e for e in near if e.name not in fx.MEASUREMENT)
+        self.rows(dyn)
+        return self._starts.get(_key(dyn), self.x0)
 
     def finer(self) -> Evaluator:
-        """This evaluator at twice the integration steps, on the same branch and tachometer, each
-        solve started where this one's ended: how far the twin's answer moves with its own step
-        is a floor under how well it can match an independent machine (a few per mille; a few
-        percent where impacts rattle)."""
+        """This evaluator at twice the integration steps, on the same branch and tachometer: how
+        far the twin's answer moves with its own step is a floor under how well it can match
+        an independent machine (a few per mille; a few percent where impacts rattle). Its solves
+        start from the branch's state, as the twin's own do, so that the move holds the
+        shooting's own stop as well as the step's."""
         if self._finer is None:
             self._finer = Evaluator(self.m, self.rpm, self.n, branch=self.branch,
                                     branches=self.branches, offset=self.offset,
-                                    lowpass=self.lowpass, steps=2 * self.steps, coarse=self)
+                                    lowpass=self.lowpass, steps=2 * self.steps)
         if self._finer.offset != self.offset:
             self._finer.set_offset(self.offset)
         return self._finer
