@@ -259,8 +259,12 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
             if cur_lone < cur:
                 say(f"  {real_of(lone)[0].name} rescanned alone: select nrmse {cur_lone:.4f}")
                 chosen, cur = lone, cur_lone
+            # a pair's own fit is judged against the floor without the lone effect's step
+            # sensitivity: that grows the floor for a next effect, and at a pair's rim (the
+            # bench's play and unbalance at 200 rpm: 0.033, the hole beside it 0.0075) it is
+            # large where impacts are marginal
             pair = _scan_pairs(exps, [c for c in fits if c.name not in fx.NUISANCE
-                                      and c.error is None], say, workers, floor2)
+                                      and c.error is None], say, workers, floor2_0)
             if pair is not None and pair.select_nrmse < best.select_nrmse:
                 rounds.append([pair])
                 best = pair
@@ -278,7 +282,7 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
                       f"{'s' if len(real_of(chosen)) == 1 else ''} "
                       f"{100 * gain / excess:.0f} % of the error above the floor")
             if len(chosen) > 1:  # settle them together (an offset with its effect too)
-                chosen = shake(exps, joint_refine(exps, chosen), floor2, workers)
+                chosen = shake(exps, joint_refine(exps, chosen), floor2_0, workers)
                 cur = pooled(exps, "select", chosen, weighted=True)[0]
         elif gain >= PAIR_SHARE * excess and not chosen:  # pairs: for the first step only
             pair = _best_pair(exps, fits, say, workers, floor2)
@@ -309,7 +313,7 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
     sel = Selection(chosen, reason, rounds, floor)
     if len(real_of(chosen)) > 1:
         sel.effects = shake(exps, joint_refine(exps, backfit(exps, chosen, sweeps=2)),
-                            floor2, workers)
+                            floor2_0, workers)
     sel.ties = [ties.get(e.name, []) for e in sel.effects]
     sel.ambiguous = list(dict.fromkeys(n for t in sel.ties for n in t))
     sel.uncertainty = uncertainties(exps, sel.effects)
