@@ -30,8 +30,9 @@ TWO_PI = 2.0 * math.pi
 STEPS = 20
 NEWTON_TOL = 1e-3      # a fit's shooting: cycles that repeat to 0.1 % ...
 NEWTON_TOL_MAX = 5e-3  # ... or as well as the branch's own, up to 0.5 %
-STALL_TOL = 1.5e-3     # below this, a step that no longer helps is the scheme's jitter (3e-3
-#                        moved an unbalance fit 1.6 % along its flat valley, 1.5e-3 0.2 %)
+STALL_TOL = 1.5e-3     # below this, a step that no longer helps is the scheme's jitter (an
+#                        unbalance fit at 251.3 rpm: torque 0.8961 without the rule, 0.8946 at
+#                        1.5e-3, 0.9144 at 3e-3, along its flat valley; the truth 0.9)
 
 
 def grid_size(rpm: float, fs: float) -> int:

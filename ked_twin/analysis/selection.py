@@ -13,7 +13,8 @@ help alone). At most three; then every parameter is refined jointly. Where the m
 not repeat its cycle at the recorded speed, no effect is blamed for the spread. Once effects
 are taken, the floor for the next grows by what they add to the twin's own step sensitivity
 (its answer at twice the integration steps): a play's impacts make the twin's cycle a few
-percent uncertain against any other machine, and a next effect must not be fitted to that.
+percent uncertain against any other machine, and a next effect must not be fitted to that
+(a pair's own fit, and the shake, are judged without it: at a pair's rim it is large).
 """
 
 from __future__ import annotations

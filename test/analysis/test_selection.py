@@ -122,3 +122,34 @@ def test_shake_reaches_the_hole_beside_a_stopped_pair():
     for k, v in truth.items():
         assert abs(found[k] - v) < abs(start_p[k] - v), (k, found, start_p)
     assert shake(exps, out, floor2) == out
+
+
+class _Twin:
+    """A twin that predicts a fixed cycle, on a branch that repeats to `change`."""
+
+    def __init__(self, cycle, change):
+        self.cycle, self.nominal_change, self.nominal_periodic = cycle, change, True
+
+    def predict(self, _effects):
+        return self.cycle
+
+
+def test_the_floor_holds_the_twins_own_repeat():
+    """The floor is the recording's spread, the twin's own cycle-to-cycle change (its branch's,
+    up to 1 %) and the twin's floor against another machine, in quadrature: at 124.7 rpm the
+    branch repeats to 0.8 % and the true load left 0.030 against a floor without it of 0.027."""
+    import math
+
+    from ked_twin.analysis.selection import MODEL_FLOOR, OWN_REPEAT_MAX, Experiment, select
+
+    rng = np.random.default_rng(3)
+    cycle = np.sin(np.linspace(0, 2 * np.pi, 360, endpoint=False))
+    cycles = cycle + 0.01 * rng.standard_normal((10, 360))
+    floors = {}
+    for change in (0.0, 0.008, 0.05):
+        e = Experiment("fake", 200.0, cycles[:5], cycles[5:7], cycles[7:], spread=0.01,
+                       twin=_Twin(cycle, change))
+        floors[change] = select([e], candidates=(), progress=lambda _s: None).floor
+    assert math.isclose(floors[0.0], math.hypot(0.01, MODEL_FLOOR))
+    assert math.isclose(floors[0.008], math.sqrt(0.01**2 + 0.008**2 + MODEL_FLOOR**2))
+    assert math.isclose(floors[0.05], math.sqrt(0.01**2 + OWN_REPEAT_MAX**2 + MODEL_FLOOR**2))
