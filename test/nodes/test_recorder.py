@@ -5,6 +5,7 @@ import re
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import pytest
@@ -56,6 +57,9 @@ def first_stamp(bag) -> float:
     return float("inf")  # nothing recorded in its 2 s
 
 
+READY = re.compile(r"\[(\d+\.\d+)\] \[ked_recorder\]: recording")
+
+
 def test_records_from_its_first_second(tmp_path):
     """A recorder started while the sim runs has the sim's samples from its first second on,
     every time: from 0.6 s after its subscriptions exist (the twin's nodes announce their
@@ -78,12 +82,21 @@ def test_records_from_its_first_second(tmp_path):
                                     "--topics", "twin/rocker/accel=sensor_msgs/msg/Imu"],
                                    env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                    text=True)
+            # 2 s from its subscriptions, not from its start: under load the start alone
+            # (imports, DDS) took 2 s once, and the recorder was stopped before it recorded
+            lines: list[str] = []
+            reader = threading.Thread(target=lines.extend, args=(rec.stdout,), daemon=True)
+            reader.start()
+            wait_for(lambda lines=lines: any(READY.search(x) for x in lines), 30,
+                     "the recorder's start")
             time.sleep(2.0)
             rec.send_signal(signal.SIGINT)
-            log, _ = rec.communicate(timeout=20)
+            rec.wait(timeout=20)
+            reader.join(timeout=5)
+            log = "".join(lines)
             assert rec.returncode == 0, log
             # the log line's stamp: the recorder's subscriptions exist from then on
-            ready = float(re.search(r"\[(\d+\.\d+)\] \[ked_recorder\]: recording", log)[1])
+            ready = float(READY.search(log)[1])
             lags.append(first_stamp(out) - ready)
     finally:
         sim.send_signal(signal.SIGINT)
