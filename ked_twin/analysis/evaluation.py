@@ -85,12 +85,13 @@ class Evaluator:
         self.x0 = branch.x0
         self._jac: np.ndarray | None = None  # the cycle map's at the branch (shared by fits)
         self._finer: Evaluator | None = None
-        self._starts: dict[tuple, np.ndarray] = {(): branch.x0}
         self.evals = 0
         self._cache: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._columns: dict[tuple, np.ndarray] = {}
+        # per model solved: its steady cycle and the state it settled on (a near search's start);
         # branches are found at STEPS: at another step the branch's cycle is solved again
-        self._rows: dict[tuple, np.ndarray] = {(): branch.steady.cycle} if steps == STEPS else {}
+        self._solved: dict[tuple, tuple[np.ndarray, np.ndarray]] = (
+            {(): (branch.steady.cycle, branch.x0)} if steps == STEPS else {})
         self.set_offset(offset)
 
     # the branch's own cycle: the nominal of this evaluator
@@ -124,14 +125,19 @@ class Evaluator:
         """One steady cycle (rows of COLS) of the machine with effects, on this branch; near:
         a model already solved here whose settled state the solve starts from (a fit's local
         search: its points are small changes of the start's machine, not of the branch's)."""
+        return self._solve(effects, near)[0]
+
+    def _solve(self, effects: Effects, near: Effects | None = None
+               ) -> tuple[np.ndarray, np.ndarray]:
+        """(steady cycle, settled cycle-start state) of the machine with effects (see rows)."""
         key = _key(effects)
-        hit = self._rows.get(key)
+        hit = self._solved.get(key)
         if hit is not None:
             return hit
         self.evals += 1
         dyn = tuple(e for e in effects if e.name not in fx.MEASUREMENT)
         if _key(dyn) != key:
-            out = self.rows(dyn, near)
+            out = self._solve(dyn, near)
         else:
             m2, p, nodes = fx.apply(self.m, self.rpm, self.own + dyn)
             x0 = self._start(near)
@@ -141,22 +147,18 @@ class Evaluator:
                               stall_tol=STALL_TOL)
             if ss.change > max(5e-3, 3 * self.nominal_change):
                 ss = _better(ss, m2, self.rpm, p, nodes, x0, self.steps)
-            out = ss.cycle
-            if len(self._starts) > 4096:
-                self._starts = {(): self.x0}
-            self._starts[key] = ss.x0
-        if len(self._rows) > 4096:
-            self._rows = {(): self._rows[()]}
-        self._rows[key] = out
+            out = (ss.cycle, ss.x0)
+        if len(self._solved) > 4096:
+            self._solved = {(): self._solved[()]}
+        self._solved[key] = out
         return out
 
     def _start(self, near: Effects | None) -> np.ndarray:
-        """Where a solve with the effects starts: near's settled state, else the branch's."""
+        """Where a solve starts: the settled state of near (solved first if need be), else the
+        branch's."""
         if near is None:
             return self.x0
-        dyn = tuple(e for e in near if e.name not in fx.MEASUREMENT)
-        self.rows(dyn)
-        return self._starts.get(_key(dyn), self.x0)
+        return self._solve(tuple(e for e in near if e.name not in fx.MEASUREMENT))[1]
 
     def finer(self) -> Evaluator:
         """This evaluator at twice the integration steps, on the same branch and tachometer: how
