@@ -84,6 +84,7 @@ class Evaluator:
         self.branch = branch
         self.x0 = branch.x0
         self._jac: np.ndarray | None = None  # the cycle map's at the branch (shared by fits)
+        self._near_jacs: dict[tuple, np.ndarray] = {}  # the cycle map's at each near start
         self._finer: Evaluator | None = None
         self.evals = 0
         self._cache: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
@@ -143,13 +144,14 @@ class Evaluator:
             x0 = self._start(near)
             ss = steady_state(m2, self.rpm, p=p, tab=nodes, x0=x0, max_newton=6,
                               check_cycles=2, steps_per_period=self.steps,
-                              jacobian=self.jacobian(), newton_tol=self.newton_tol,
+                              jacobian=self._jacobian_at(near), newton_tol=self.newton_tol,
                               stall_tol=STALL_TOL)
             if ss.change > max(5e-3, 3 * self.nominal_change):
                 ss = _better(ss, m2, self.rpm, p, nodes, x0, self.steps)
             out = (ss.cycle, ss.x0)
         if len(self._solved) > 4096:
             self._solved = {(): self._solved[()]}
+            self._near_jacs.clear()
         self._solved[key] = out
         return out
 
@@ -173,6 +175,22 @@ class Evaluator:
         if self._finer.offset != self.offset:
             self._finer.set_offset(self.offset)
         return self._finer
+
+    def _jacobian_at(self, near: Effects | None) -> np.ndarray:
+        """The Jacobian a solve from near's settled state starts from: the cycle map's there,
+        computed once per near start (a local search's points are small changes of that
+        machine, whose map differs from the branch's where the effect is large), else the
+        branch's."""
+        dyn = tuple(e for e in near or () if e.name not in fx.MEASUREMENT)
+        if not dyn:
+            return self.jacobian()
+        key = _key(dyn)
+        jac = self._near_jacs.get(key)
+        if jac is None:
+            m2, p, nodes = fx.apply(self.m, self.rpm, self.own + dyn)
+            jac = self._near_jacs[key] = cycle_jacobian(m2, self.rpm, self._start(dyn), p,
+                                                         nodes, self.steps)
+        return jac
 
     def jacobian(self) -> np.ndarray:
         """The branch's cycle-map Jacobian (minus I), computed once: every fit's shooting
@@ -255,6 +273,11 @@ class FitView(Protocol):
 
     def near(self, effect: Effect) -> FitView: ...
 
+    def shifted(self, deg: float) -> FitView: ...
+
+    @property
+    def offset_deg(self) -> float: ...
+
 
 class View:
     """An evaluator with effects already underneath: predict(e) is the model with base + e,
@@ -287,6 +310,15 @@ class View:
         self.ev.predict(start, self.start)
         return View(self.ev, self.base, start)
 
+    @property
+    def offset_deg(self) -> float:
+        """The tachometer correction (deg) base holds."""
+        return math.degrees(_extra(self.base))
+
+    def shifted(self, deg: float) -> View:
+        """This view with base's tachometer correction set to deg (no model run)."""
+        return View(self.ev, self._with(Effect("tacho_offset", {"deg": float(deg)})), self.start)
+
 
 class Stack:
     """Several experiments as one: predictions concatenated, each block divided by `scale`
@@ -315,3 +347,10 @@ class Stack:
 
     def near(self, effect: Effect) -> Stack:
         return Stack([v.near(effect) for v in self.views], self.scales)
+
+    @property
+    def offset_deg(self) -> float:
+        return self.views[0].offset_deg
+
+    def shifted(self, deg: float) -> Stack:
+        return Stack([v.shifted(deg) for v in self.views], self.scales)
