@@ -385,19 +385,17 @@ def fit_meshing(ev: FitView, target: np.ndarray) -> dict[str, float]:
                   {"teeth": best["teeth"], "element": best["element"]}, max_nfev=12)
 
 
-def fit_process_load(ev: FitView, target: np.ndarray) -> dict[str, float]:
-    """A Coulomb load on the rocker inside a window: the responses of 5-degree sectors,
-    superposed, rank every window; the best few run on the full model and are refined."""
-    t_hi = bounds("process_load")["torque"][1]
-    r = target - ev.nominal
-    T0, width = 1.0, 5
-    def sector(a: float) -> Callable[[float], Effect]:
-        return lambda v: Effect("process_load", {"torque": v, "from_deg": a, "to_deg": a + width})
+LOAD_OFFSETS_DEG = np.arange(-3.0, 3.01, 0.25)  # the tachometer's corrections screened with a load
+OFFSET_KEY = "tacho_offset"  # a fitter's own estimate of the tachometer's correction, deg
+SHIFT_GAIN = 0.2  # a load's correction taken where it removes this share of the window's sse
 
-    S = np.array([_linear(ev, sector(float(a)), T0) for a in range(0, 360, width)])
+
+def _windows(S: np.ndarray, r: np.ndarray, t_hi: float, width: int
+             ) -> list[tuple[float, dict[str, float]]]:
+    """Every window of whole sectors (S: their responses per unit torque), as (sse of its
+    one-column least squares against r, its parameters), best first: a window of k sectors
+    from sector i responds with their sum, its fit from the sectors' Gram matrix."""
     ns, half = S.shape[0], S.shape[0] // 2
-    # a window of k sectors from sector i responds with their sum: its one-column least squares
-    # from the sectors' Gram matrix and their products with r
     G, b, rr = S @ S.T, S @ r, float(r @ r)
     cands = []
     for i in range(ns):
@@ -411,13 +409,27 @@ def fit_process_load(ev: FitView, target: np.ndarray) -> dict[str, float]:
                     "torque": float(min(c, t_hi)), "from_deg": float(i * width),
                     "to_deg": float(i * width + k * width)}))
     cands.sort(key=lambda x: x[0])
-    top = _dedupe([p for _, p in cands], ("from_deg", "to_deg"), 5.0, 6)
-    # the edges step the acceleration: the residual's largest jumps are edge candidates
-    jumps = _jumps(r, ev.alpha2)
+    return cands
+
+
+def _load_start(ev: FitView, target: np.ndarray, windows: list[tuple[float, dict]]
+                ) -> tuple[dict[str, float], float]:
+    """The best of the screen's leading windows (and their edges moved onto the residual's
+    jumps, where the edges step the acceleration) on the full model, with its sse."""
+    top = _dedupe([p for _, p in windows], ("from_deg", "to_deg"), 5.0, 6)
+    jumps = _jumps(target - ev.nominal, ev.alpha2)
     top += [{**p, e: j} for p in top[:3] for e in ("from_deg", "to_deg") for j in jumps
             if abs((j - p[e] + 180) % 360 - 180) < 30]
-    best = min(top, key=lambda p: sse(ev, target, "process_load", p))
-    ev = ev.near(Effect("process_load", best))  # what follows moves the best window a little
+    costs = [sse(ev, target, "process_load", p) for p in top]
+    i = int(np.argmin(costs))
+    return top[i], costs[i]
+
+
+def _load_local(ev: FitView, target: np.ndarray, best: dict[str, float], t_hi: float
+                ) -> dict[str, float]:
+    """The best window moved a little: its edges scanned finely, then refined with the
+    torque."""
+    ev = ev.near(Effect("process_load", best))
     # an edge switches T/J5 of acceleration on or off and the rocker rings from it: the cost
     # ripples with the ringing period (a few degrees), so the edges are scanned finely
     q = dict(best)
@@ -440,6 +452,84 @@ def fit_process_load(ev: FitView, target: np.ndarray) -> dict[str, float]:
                max_nfev=12)
     q["from_deg"] %= 360.0
     q["to_deg"] %= 360.0
+    return q
+
+
+def _best_shift(ev: FitView, target: np.ndarray, q: dict[str, float], view: FitView,
+                half: float) -> FitView:
+    """ev shifted to the correction within half (deg) of view's that fits the load q best
+    (no model run: the tachometer only realigns the cycle)."""
+    d0 = view.offset_deg
+    r = minimize_scalar(lambda u: sse(ev.shifted(u), target, "process_load", q),
+                        bounds=(d0 - half, d0 + half), method="bounded", options={"xatol": 1e-3})
+    return ev.shifted(float(r.x)) if r.fun < sse(view, target, "process_load", q) else view
+
+
+def _load_matters(view: FitView, target: np.ndarray, cost: float) -> bool:
+    """Whether a load fitted under view's correction, leaving sse cost, removes half of what
+    the correction alone leaves: else the correction is the tachometer's own (a nominal
+    machine's offset, the selection's nuisance), and no load is fitted under it."""
+    return cost < 0.5 * float(np.sum((view.nominal - target) ** 2))
+
+
+def _torque_with_shift(ev: FitView, target: np.ndarray, q: dict[str, float], view: FitView,
+                       t_hi: float) -> tuple[dict[str, float], FitView]:
+    """q's torque searched with, at each torque, the correction within 1.5 deg of view's that
+    suits it (one solve a torque, from q's settled state: the correction costs none)."""
+    local = ev.near(Effect("process_load", q))
+
+    def profile(t: float) -> tuple[float, dict[str, float], FitView]:
+        qt = {**q, "torque": float(t)}
+        v = _best_shift(local, target, qt, local.shifted(view.offset_deg), 1.5)
+        return sse(v, target, "process_load", qt), qt, v
+
+    hi = min(2.0 * q["torque"] + 0.3, t_hi)
+    r = minimize_scalar(lambda t: profile(t)[0], bounds=(0.0, hi), method="bounded",
+                        options={"xatol": 1e-3 * hi, "maxiter": 14})
+    return profile(r.x)[1:]
+
+
+def fit_process_load(ev: FitView, target: np.ndarray) -> dict[str, float]:
+    """A Coulomb load on the rocker inside a window: the responses of 5-degree sectors,
+    superposed, rank every window; the best few run on the full model and are refined.
+
+    A load shifts the whole cycle (a degree at 124.7 rpm), so the tachometer's correction
+    estimated before any fit can be off by as much, and a window fitted a degree off is lost.
+    So the screen also ranks the windows under every correction within LOAD_OFFSETS_DEG of the
+    view's (no model run: the tachometer only realigns the cycle). Where it likes a correction
+    better than the view's own, and that correction's best window beats the one fitted as the
+    view stands on the full model, the window is refined there too (correction and torque in
+    turn), and the better of the two is returned, the correction under OFFSET_KEY (at 124.7 rpm
+    a 1.5 N m load with the tachometer 3 deg off: the estimate before any fit was 1.9 deg, the
+    window fitted there 0.41 NRMSE; now found, with the correction)."""
+    t_hi = bounds("process_load")["torque"][1]
+    T0, width = 1.0, 5
+    def sector(a: float) -> Callable[[float], Effect]:
+        return lambda v: Effect("process_load", {"torque": v, "from_deg": a, "to_deg": a + width})
+
+    S = np.array([_linear(ev, sector(float(a)), T0) for a in range(0, 360, width)])
+    windows = _windows(S, target - ev.nominal, t_hi, width)
+    q = _load_local(ev, target, _load_start(ev, target, windows)[0], t_hi)
+    view, cost = ev, sse(ev, target, "process_load", q)
+    d0 = ev.offset_deg
+    views = {float(d): ev.shifted(d0 + float(d)) for d in LOAD_OFFSETS_DEG if d != 0.0}
+    screens = {d: _windows(S, target - v.nominal, t_hi, width) for d, v in views.items()}
+    d = min(screens, key=lambda d: screens[d][0][0])
+    if screens[d][0][0] < windows[0][0]:  # a correction the screen likes better
+        start, cost_d = _load_start(views[d], target, screens[d])
+        if cost_d < cost:
+            q_d = _load_local(views[d], target, start, t_hi)
+            c_d = sse(views[d], target, "process_load", q_d)
+            if c_d < cost and _load_matters(views[d], target, c_d):
+                q, view, cost = q_d, views[d], c_d
+    # the torque with the correction that suits it best: a load's torque shifts the cycle as
+    # the tachometer does, so a window fitted under the wrong correction holds its torque back
+    q2, v2 = _torque_with_shift(ev, target, q, view, t_hi)
+    c2 = sse(v2, target, "process_load", q2)
+    if c2 < (1.0 - SHIFT_GAIN) * cost and _load_matters(v2, target, c2):
+        q, view = _load_local(v2, target, q2, t_hi), v2
+    if view is not ev:
+        q[OFFSET_KEY] = view.offset_deg
     return q
 
 

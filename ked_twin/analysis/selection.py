@@ -31,7 +31,7 @@ import numpy as np
 from ..model import effects as fx
 from ..model.effects import Effect, Effects
 from .evaluation import Evaluator, Stack, View
-from .fitters import FITTERS, SCREENS, normalized_lsq, polish
+from .fitters import FITTERS, OFFSET_KEY, SCREENS, normalized_lsq, polish
 from .offset import correlation_length
 
 MODEL_FLOOR = 0.015    # NRMSE of the nominal twin against an independent nominal machine
@@ -167,6 +167,9 @@ def fit_candidate(exps: list[Experiment], name: str, base: Effects) -> Candidate
     except Exception as err:  # one candidate that cannot be fitted must not end the analysis
         return Candidate(name, {}, base, seconds=time.perf_counter() - t0,
                          error=f"{type(err).__name__}: {err}")
+    if OFFSET_KEY in params:  # the fitter estimated the tachometer's correction with its effect
+        off = Effect("tacho_offset", {"deg": params.pop(OFFSET_KEY)})
+        base = (off, *(e for e in base if e.name != off.name))
     c = Candidate(name, params, base)
     c.fit_nrmse = _fit_err(exps, c.model)
     c.select_nrmse = pooled(exps, "select", c.model, weighted=True)[0]

@@ -153,3 +153,29 @@ def test_the_floor_holds_the_twins_own_repeat():
     assert math.isclose(floors[0.0], math.hypot(0.01, MODEL_FLOOR))
     assert math.isclose(floors[0.008], math.sqrt(0.01**2 + 0.008**2 + MODEL_FLOOR**2))
     assert math.isclose(floors[0.05], math.sqrt(0.01**2 + OWN_REPEAT_MAX**2 + MODEL_FLOOR**2))
+
+
+def test_a_load_is_fitted_with_the_tachometer_it_shifts():
+    """A 1.5 N m load at 124.7 rpm shifts the cycle by about a degree, so the tachometer's
+    offset estimated before any fit is that far off (1.9 deg for 3); fitted there, the window
+    was lost (54-77 deg, 0.41 NRMSE). The load's fitter screens the windows under nearby
+    corrections and returns the load with the correction it fitted underneath."""
+    import math
+
+    from ked_twin.analysis.selection import fit_candidate
+
+    rec = simulate(PlantConfig(rpm=124.7, cycles=6, seed=5, noise_rel=0.003,
+                               tacho_offset_deg=3.0),
+                   [{"name": "process_load",
+                     "parameters": {"torque": 1.5, "from_deg": 215.0, "to_deg": 262.0}}])
+    exps = _experiments(rec)
+    before = math.degrees(exps[0].ev.offset)
+    assert abs(before - 3.0) > 0.5, before  # the case: an estimate the load pulls away
+    c = fit_candidate(exps, "process_load", ())
+    off = [e for e in c.base if e.name == "tacho_offset"]
+    assert off, c
+    assert abs(before + off[0].parameters["deg"] - 3.0) < 0.3, (before, off)
+    p = c.parameters
+    assert abs(p["from_deg"] - 215.0) < 1.0 and abs(p["to_deg"] - 262.0) < 1.0, p
+    assert abs(p["torque"] - 1.5) < 0.4, p
+    assert c.select_nrmse < 0.5 * pooled(exps, "select", (), weighted=True)[0], c
