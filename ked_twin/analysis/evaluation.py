@@ -11,6 +11,7 @@ interface in every case. Accelerations in rad/s^2 (a_t / R_a).
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Callable, Sequence
 from typing import Protocol
 
@@ -65,6 +66,15 @@ def align(rec: np.ndarray, rpm: float, offset: float, n: int,
     x = on_grid(rows[:, C[col]])
     g5 = on_grid(rows[:, C["gamma5"]])
     return x, g5, np.mod(on_grid(cam + offset), TWO_PI)
+
+
+_runs = threading.local()
+
+
+def runs_here() -> int:
+    """Model runs (solves) the calling thread has made: one fit's own count, where fits run
+    side by side on one evaluator and its `evals` holds them all."""
+    return getattr(_runs, "n", 0)
 
 
 class Evaluator:
@@ -135,20 +145,20 @@ class Evaluator:
         hit = self._solved.get(key)
         if hit is not None:
             return hit
-        self.evals += 1
         dyn = tuple(e for e in effects if e.name not in fx.MEASUREMENT)
-        if _key(dyn) != key:
-            out = self._solve(dyn, near)
-        else:
-            m2, p, nodes = fx.apply(self.m, self.rpm, self.own + dyn)
-            x0 = self._start(near)
-            ss = steady_state(m2, self.rpm, p=p, tab=nodes, x0=x0, max_newton=6,
-                              check_cycles=2, steps_per_period=self.steps,
-                              jacobian=self._jacobian_at(near), newton_tol=self.newton_tol,
-                              stall_tol=STALL_TOL)
-            if ss.change > max(5e-3, 3 * self.nominal_change):
-                ss = _better(ss, m2, self.rpm, p, nodes, x0, self.steps)
-            out = (ss.cycle, ss.x0)
+        if _key(dyn) != key:  # what the sensors read changes no motion: the motion's solve
+            return self._solve(dyn, near)
+        self.evals += 1
+        _runs.n = runs_here() + 1
+        m2, p, nodes = fx.apply(self.m, self.rpm, self.own + dyn)
+        x0 = self._start(near)
+        ss = steady_state(m2, self.rpm, p=p, tab=nodes, x0=x0, max_newton=6,
+                          check_cycles=2, steps_per_period=self.steps,
+                          jacobian=self._jacobian_at(near), newton_tol=self.newton_tol,
+                          stall_tol=STALL_TOL)
+        if ss.change > max(5e-3, 3 * self.nominal_change):
+            ss = _better(ss, m2, self.rpm, p, nodes, x0, self.steps)
+        out = (ss.cycle, ss.x0)
         if len(self._solved) > 4096:
             self._solved = {(): self._solved[()]}
             self._near_jacs.clear()

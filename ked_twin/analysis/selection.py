@@ -30,7 +30,7 @@ import numpy as np
 
 from ..model import effects as fx
 from ..model.effects import Effect, Effects
-from .evaluation import Evaluator, Stack, View
+from .evaluation import Evaluator, Stack, View, runs_here
 from .fitters import FITTERS, OFFSET_KEY, SCREENS, normalized_lsq, polish
 from .offset import correlation_length
 
@@ -161,7 +161,7 @@ def fit_candidate(exps: list[Experiment], name: str, base: Effects) -> Candidate
     """Fit one effect on top of base on the fit cycles of every experiment."""
     t0 = time.perf_counter()
     ev, target = _fit_view(exps, base)
-    e0 = ev.evals
+    e0 = runs_here()
     try:
         params = FITTERS[name](ev, target)
     except Exception as err:  # one candidate that cannot be fitted must not end the analysis
@@ -173,7 +173,7 @@ def fit_candidate(exps: list[Experiment], name: str, base: Effects) -> Candidate
     c = Candidate(name, params, base)
     c.fit_nrmse = _fit_err(exps, c.model)
     c.select_nrmse = pooled(exps, "select", c.model, weighted=True)[0]
-    c.seconds, c.evals = time.perf_counter() - t0, ev.evals - e0
+    c.seconds, c.evals = time.perf_counter() - t0, runs_here() - e0
     return c
 
 
@@ -455,7 +455,11 @@ def _settle(exps, models: list[Effects], floor2: float, workers: int) -> Effects
     return shake(exps, model, floor2, workers)
 
 
-CHEAP_RUNS = 100   # a second effect refitted in fewer model runs is scanned densely
+# a second effect refitted in fewer model runs is scanned densely: the one-parameter drifts
+# (22-52 runs of their own), not the unbalance (73-169) or the shaped effects (100-700); the
+# split the count had when it also held the fits beside it (S06 with the unbalance dense: 330 s
+# for 143)
+CHEAP_RUNS = 60
 DENSE = tuple(np.geomspace(0.4, 2.5, 25))   # 8 % steps: alone, the first took more or less
 COARSE = (0.6, 0.75, 0.9, 1.1)
 

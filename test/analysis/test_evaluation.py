@@ -35,3 +35,34 @@ def test_a_view_near_a_model_solves_from_its_settled_state(monkeypatch):
     b = Evaluator(nominal(), 251.3, 512).predict(moved)  # from the branch, in a fresh twin
     assert np.allclose(starts[-1], ev.x0)
     assert cycle_change(a, b) < 3e-3
+
+
+def test_model_runs_are_counted_per_thread_and_never_for_a_sensor_change():
+    """A fit's model runs are its own thread's (fits run side by side on one evaluator, whose
+    `evals` holds them all: the pair search's cheap or dear choice read the others' too), and
+    a tachometer correction, which only realigns a solved cycle, is no model run."""
+    import threading
+
+    from ked_twin.analysis.evaluation import runs_here
+
+    ev = Evaluator(nominal(), 251.3, 512)
+    loads = [Effect("process_load", {"torque": t, "from_deg": 200.0, "to_deg": 250.0})
+             for t in (0.2, 0.4, 0.6)]
+    mine = runs_here()
+    counted = []
+
+    def other():
+        r0 = runs_here()
+        for e in loads:
+            ev.predict(e)
+        counted.append(runs_here() - r0)
+
+    th = threading.Thread(target=other)
+    th.start()
+    th.join()
+    assert counted == [3] and ev.evals == 3
+    assert runs_here() == mine
+    ev.predict((Effect("tacho_offset", {"deg": 0.7}), loads[0]))
+    assert ev.evals == 3 and runs_here() == mine
+    ev.predict(Effect("process_load", {"torque": 0.8, "from_deg": 200.0, "to_deg": 250.0}))
+    assert ev.evals == 4 and runs_here() == mine + 1
