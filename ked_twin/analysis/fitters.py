@@ -498,9 +498,10 @@ def fit_process_load(ev: FitView, target: np.ndarray) -> dict[str, float]:
     So the screen also ranks the windows under every correction within LOAD_OFFSETS_DEG of the
     view's (no model run: the tachometer only realigns the cycle). Where it likes a correction
     better than the view's own, and that correction's best window beats the one fitted as the
-    view stands on the full model, the window is refined there too (correction and torque in
-    turn), and the better of the two is returned, the correction under OFFSET_KEY (at 124.7 rpm
-    a 1.5 N m load with the tachometer 3 deg off: the estimate before any fit was 1.9 deg, the
+    view stands on the full model, the window is refined there too and the better kept. Last,
+    the torque is searched with the correction that suits each torque, and taken where that
+    removes a fifth of the sse. A correction is returned under OFFSET_KEY (at 124.7 rpm a
+    1.5 N m load with the tachometer 3 deg off: the estimate before any fit was 1.9 deg, the
     window fitted there 0.41 NRMSE; now found, with the correction)."""
     t_hi = bounds("process_load")["torque"][1]
     T0, width = 1.0, 5
