@@ -157,8 +157,9 @@ def test_the_floor_holds_the_twins_own_repeat():
 
 def test_a_load_is_fitted_with_the_tachometer_it_shifts():
     """A 1.5 N m load at 124.7 rpm shifts the cycle by about a degree, so the tachometer's
-    offset estimated before any fit is that far off (1.9 deg for 3); fitted there, the window
-    was lost (54-77 deg, 0.41 NRMSE). The load's fitter screens the windows under nearby
+    offset estimated before any fit is that far off (1.9 deg for 3); fitted there, the load
+    was lost (the bench's recording: 54-77 deg, 0.41 NRMSE) or held back (this one: 0.85 N m,
+    select 0.22, no correction). The load's fitter screens the windows under nearby
     corrections and returns the load with the correction it fitted underneath."""
     import math
 
