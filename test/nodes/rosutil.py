@@ -43,11 +43,21 @@ def wait_for(pred, timeout: float, what: str = "condition"):
     raise AssertionError(f"timed out after {timeout} s waiting for {what}")
 
 
-def call(client, request, timeout: float = 10.0):
+def call(client, request, timeout: float = 10.0, tries: int = 1):
+    """The service's response to request; an idempotent request may be sent up to `tries`
+    times: under load the server can answer before it has discovered the client's reply
+    reader, and that answer is lost (ros2/rmw_fastrtps#390: it waits 100 ms for the reader)."""
     assert client.wait_for_service(timeout_sec=timeout), "service not available"
-    fut = client.call_async(request)
-    wait_for(fut.done, timeout, "service response")
-    return fut.result()
+    for k in range(tries):
+        fut = client.call_async(request)
+        try:
+            wait_for(fut.done, timeout, "service response")
+        except AssertionError:
+            client.remove_pending_request(fut)
+            if k == tries - 1:
+                raise
+            continue
+        return fut.result()
 
 
 @contextmanager

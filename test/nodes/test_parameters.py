@@ -54,7 +54,7 @@ class Ctl(Node):
 
     def get(self, name):
         return parameter_value_to_python(
-            call(self.get_c, GetParameters.Request(names=[name])).values[0])
+            call(self.get_c, GetParameters.Request(names=[name]), tries=3).values[0])
 
 
 def bad_values(d) -> list:
