@@ -134,7 +134,8 @@ class PlayerNode(Node):
             self.get_logger().info(
                 f"left out {', '.join(left_out)}: recorded from other nodes, they would speak "
                 f"for the live ones (--include-system-topics plays them)")
-        qos = QoSProfile(depth=1000)
+        # reliable, with 0.5 s of a 20 kHz stream kept for a reliable reader's late acks
+        qos = QoSProfile(depth=10000)
         # one publisher a topic, whatever number of channels (connections) the bag has on it:
         # every channel is played (`mcap merge` gives two), as one source
         by_topic: dict[tuple[str, str], object] = {}

@@ -1,7 +1,8 @@
 """ked_comparator: each measured cycle against the twin at the measured speed and phase.
 
-Subscribes (SENSOR_DATA QoS, remappable) to /rocker/accel (Imu) and /camshaft/tacho
-(TimeReference), reads them straight from their CDR bytes, cuts cycles at the pulses and
+Subscribes (SENSOR_DATA QoS, remappable, reliability by the standard `qos_overrides.` parameters)
+to /rocker/accel (Imu) and /camshaft/tacho (TimeReference), reads them straight from their CDR
+bytes, cuts cycles at the pulses and
 publishes per cycle /comparator/cycle_error (labelled Float64MultiArray: t_start, rpm, nrmse,
 rms_error, peak_error of rocker acceleration), /comparator/residual (the cycle's measured,
 twin and residual signals) and a /diagnostics status by NRMSE thresholds.
@@ -65,6 +66,7 @@ from rcl_interfaces.srv import GetParameters
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
 from rclpy.qos import DurabilityPolicy, QoSProfile
+from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import Imu, TimeReference
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
@@ -149,8 +151,11 @@ PARAMETERS = (  # what the node declares, in this order, and what --help lists
         J2_DEFAULT_TEXT),
 )
 INTERFACES = (  # (kind, name, type, what) for --help
-    ("subscribes", "rocker/accel", "sensor_msgs/Imu", "the machine's accelerometer, SENSOR_DATA"),
-    ("subscribes", "camshaft/tacho", "sensor_msgs/TimeReference", "its tachometer, SENSOR_DATA"),
+    ("subscribes", "rocker/accel", "sensor_msgs/Imu", "the machine's accelerometer, SENSOR_DATA "
+     "(-p qos_overrides./rocker/accel.subscription.reliability:=reliable: every sample of a "
+     "reliable source)"),
+    ("subscribes", "camshaft/tacho", "sensor_msgs/TimeReference", "its tachometer, SENSOR_DATA "
+     "(qos_overrides. likewise)"),
     ("subscribes", "/parameter_events", "rcl_interfaces/ParameterEvent",
      "params_node's machine_config and flywheel_inertia, as hints"),
     ("publishes", "comparator/cycle_error", "std_msgs/Float64MultiArray",
@@ -216,10 +221,14 @@ class ComparatorNode(Node):
         self.results: deque = deque(maxlen=100)  # the latest comparisons (17 kB each), bounded
         self.cycles_compared = 0
         qos = msgs.sensor_qos()
+        # best effort by default; `-p qos_overrides./rocker/accel.subscription.reliability:=
+        # reliable` (the standard ROS override) takes every sample from a reliable source
+        over = QoSOverridingOptions.with_default_policies()
         self._accel_sub = self.create_subscription(Imu, "rocker/accel", self._on_accel, qos,
-                                                   raw=True)
+                                                   raw=True, qos_overriding_options=over)
         self._tacho_sub = self.create_subscription(TimeReference, "camshaft/tacho",
-                                                   self._on_tacho, qos, raw=True)
+                                                   self._on_tacho, qos, raw=True,
+                                                   qos_overriding_options=over)
         self._jumps: deque[tuple[float, int]] = deque()  # (monotonic s, stream.resyncs)
         self.pub_err = self.create_publisher(Float64MultiArray, "comparator/cycle_error", 10)
         self.pub_res = self.create_publisher(Float64MultiArray, "comparator/residual", 10)

@@ -22,11 +22,14 @@ def test_help_lists_what_the_node_declares(module):
     with ros_context():
         node = cls()
         try:
-            params = sorted(node._parameters)
+            params = sorted(n for n in node._parameters if not n.startswith("qos_overrides."))
+            overrides = [n for n in node._parameters if n.startswith("qos_overrides.")]
             topics = {e.topic_name for e in (*node.publishers, *node.subscriptions)}
         finally:
             node.destroy_node()
     assert len(params) > 2
+    # rclpy's QoS overrides (four a topic) are named once, with the topic's line
+    assert not overrides or "qos_overrides." in p.stdout
     missing = [n for n in params if f"  {n} (" not in p.stdout]
     assert not missing, f"declared but not in --help: {missing}"
     listed = [t for t in topics - {"/rosout"}

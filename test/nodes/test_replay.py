@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from rclpy.qos import ReliabilityPolicy
 
 from ked_twin.analysis.compare import TwinCache, compare_cycle, complete_cycles
 from ked_twin.analysis.recording import read_recording
@@ -64,9 +65,17 @@ def test_replay_gives_offline_errors(recording):
 
 
 def test_rate_4_drops_nothing(recording):
+    """At 4x (20 kHz) every sample reaches a reliable comparator: the player's pacing skips
+    none and the comparator's drain counts each. Best effort (the default) may drop some when
+    the machine is saturated, as its QoS allows: that throughput is bench_nodes' to show."""
+    from rclpy.parameter import Parameter
+
     n_accel = read_recording(recording).t.size
+    reliable = [Parameter(f"qos_overrides./{t}.subscription.reliability", value="reliable")
+                for t in ("rocker/accel", "camshaft/tacho")]
     with ros_context():
-        comp = ComparatorNode()
+        comp = ComparatorNode(parameter_overrides=reliable)
+        assert comp._accel_sub.qos_profile.reliability == ReliabilityPolicy.RELIABLE
         with spinning(comp):
             proc = play(recording, "--rate", "4")
             try:
