@@ -16,9 +16,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from .analysis import report as rep
-from .analysis.pipeline import InputError
-from .analysis.recording import ACCEL_TOPIC, TACHO_TOPIC, RecordingError, read_recording
+from .analysis.recording import ACCEL_TOPIC, TACHO_TOPIC, InputError, RecordingError, read_recording
 from .model.machine import ConfigError, Machine, load_machine
 
 
@@ -29,6 +27,8 @@ def run(bags: list[str], m: Machine, out: Path, figures: bool = True,
         print(line, file=sys.stderr, flush=True)
 
     recs = [(read_recording(b, accel_topic, tacho_topic, progress=say), b) for b in bags]
+    from .analysis import report as rep  # scipy and the kernels: after the input is read (2 s)
+
     a, report, line = rep.analyse_recordings(recs, m)
     rep.write_json(out, report)
     rep.write_augmented(out.with_name(out.stem + ".machine.yaml"), m, a)

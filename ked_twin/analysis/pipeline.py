@@ -27,17 +27,13 @@ from . import screen
 from .compare import complete_cycles, resample
 from .evaluation import STEPS, Evaluator, grid_size
 from .evaluation import lowpass as _lowpass
-from .recording import Recording
+from .recording import InputError, Recording
 from .selection import Experiment, Selection, pooled, real_of, select, split, spread, transfer
 
 START_OFFSET_DEG = 1.5  # a tachometer offset above this is applied before any fit
 SPEED_STEP = 0.02     # consecutive cycles more than 2 % apart in speed: another experiment
 CHECKED_RPM = (100.0, 450.0)  # where the nominal model has been checked (machine.yaml)
 HIGH_BAND_EFFECTS = ("cam_backlash", "belt_meshing", "cam_profile_error")
-
-
-class InputError(ValueError):
-    """Input the analysis cannot work on; one line."""
 
 
 @dataclass

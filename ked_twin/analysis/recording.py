@@ -32,6 +32,11 @@ class RecordingError(ValueError):
     """A recording that cannot be analysed; str(e) is one line saying why."""
 
 
+class InputError(ValueError):
+    """Input the analysis cannot work on; one line (here, so that a CLI can refuse input
+    before it imports the analysis)."""
+
+
 @dataclass
 class Recording:
     """What a recording holds: samples of a_t and the tachometer's cycle-start instants."""
