@@ -48,7 +48,8 @@ def test_effect_is_found_and_fitted(tmp_path, name):
 
 
 @pytest.mark.slow
-def test_two_effects_at_once_are_both_found_and_fitted(tmp_path):
+@pytest.mark.release  # 2-3 min; CI has this pair's shake (test_selection) and the bump with
+def test_two_effects_at_once_are_both_found_and_fitted(tmp_path):  # friction (below)
     """A play and the unbalance that rattles it (a worn machine rarely has one fault), where
     the play alone removes more than half of the error (the shared recordings' S06 is the case
     where nothing alone does): the case bench/identification_rates.py --pairs drew for seed 1.
@@ -86,6 +87,7 @@ def test_nominal_recording_at_the_top_speeds_names_nothing(tmp_path, rpm):
     assert any("outside" in n for n in r["notes"]), r["notes"]
 
 
+@pytest.mark.release  # 2 min (the plant's warm-up); CI has the 550 and 600 rpm nominal cases
 def test_nominal_recording_at_20_rpm_names_nothing(tmp_path):
     """At 20 rpm the belts' traverse friction could carry the whole drive: under the bare
     set-valued law the twin kept them mid-gap, had no 6 Hz mode, was 0.11 from the plant and

@@ -20,8 +20,15 @@ KEY = json.loads((ROOT / "key.json").read_text())["cases"] if (ROOT / "key.json"
     else {}
 
 
+def _case(name: str):
+    """A recording of several effects at once is a pair search (minutes): a release test;
+    CI keeps the single-effect and nominal ones."""
+    several = len(KEY[name].get("effects") or []) >= 2
+    return pytest.param(name, marks=pytest.mark.release) if several else name
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("name", sorted(KEY) or ["(none)"])
+@pytest.mark.parametrize("name", [_case(n) for n in sorted(KEY)] or ["(none)"])
 def test_labelled_recording(name):
     if not KEY:
         pytest.skip(f"no labelled recordings at {ROOT}: ../shared/recordings is absent")
