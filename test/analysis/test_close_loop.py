@@ -68,7 +68,10 @@ def test_two_effects_at_once_are_both_found_and_fitted(tmp_path):  # friction (b
 
 
 def test_nominal_recording_names_nothing(tmp_path):
-    rec = simulate(PlantConfig(rpm=187.3, cycles=10, seed=5))
+    """At 187.3 rpm the nominal machine has no repeating cycle (the plant's warm-up never
+    settles): 60 cycles of it give such a recording as well as its default 240 (35 s more)."""
+    rec = simulate(PlantConfig(rpm=187.3, cycles=10, seed=5, max_warmup_cycles=60))
+    assert not rec.converged
     r = run(tmp_path, rec)
     assert r["schema"] == "ked_twin.close_loop/2"
     assert r["effects"] == []

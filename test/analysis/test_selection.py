@@ -1,6 +1,7 @@
 """Selection's pair search, on a plant recording: what it scans and what it keeps underneath."""
 
 import numpy as np
+import pytest
 
 from ked_twin.analysis.pipeline import attach_twins, experiments_of
 from ked_twin.analysis.recording import make_recording
@@ -155,6 +156,7 @@ def test_the_floor_holds_the_twins_own_repeat():
     assert math.isclose(floors[0.05], math.sqrt(0.01**2 + OWN_REPEAT_MAX**2 + MODEL_FLOOR**2))
 
 
+@pytest.mark.release  # 1.5-2 min (124.7 rpm); CI has an effect under an offset in test_close_loop
 def test_a_load_is_fitted_with_the_tachometer_it_shifts():
     """A 1.5 N m load at 124.7 rpm shifts the cycle by about a degree, so the tachometer's
     offset estimated before any fit is that far off (1.9 deg for 3); fitted there, the load
