@@ -2,10 +2,10 @@
 
 Subscribes (SENSOR_DATA QoS, remappable, reliability by the standard `qos_overrides.` parameters)
 to /rocker/accel (Imu) and /camshaft/tacho (TimeReference), reads them straight from their CDR
-bytes, cuts cycles at the pulses and
-publishes per cycle /comparator/cycle_error (labelled Float64MultiArray: t_start, rpm, nrmse,
-rms_error, peak_error of rocker acceleration), /comparator/residual (the cycle's measured,
-twin and residual signals) and a /diagnostics status by NRMSE thresholds.
+bytes, cuts cycles at the pulses and publishes per cycle /comparator/cycle_error (labelled
+Float64MultiArray: t_start, rpm, nrmse, rms_error, peak_error of rocker acceleration),
+/comparator/residual (the cycle's measured, twin and residual signals) and a /diagnostics
+status by NRMSE thresholds.
 
 Bad input never stops it: malformed messages, non-finite, absurd or out-of-order samples are
 refused and counted; a cycle with a tachometer glitch or a gap of dropped samples is skipped,
