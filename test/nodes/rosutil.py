@@ -15,19 +15,30 @@ assert os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") == "LOCALHOST"
 
 @contextmanager
 def spinning(*nodes):
-    """Spin the nodes in a background executor thread; destroy them afterwards."""
+    """Spin the nodes in a background executor thread; destroy them afterwards.
+
+    The thread stops spinning by itself before the executor is shut down: shutdown() from
+    another thread destroys the executor's guard condition while a callback's handler may
+    still trigger it (InvalidHandle in the spin thread, seen once in CI)."""
     ex = SingleThreadedExecutor()  # what rclpy.spin uses
     for n in nodes:
         ex.add_node(n)
-    th = threading.Thread(target=ex.spin, daemon=True)
+    stop = threading.Event()
+
+    def spin() -> None:
+        while not stop.is_set():
+            ex.spin_once(timeout_sec=0.05)
+
+    th = threading.Thread(target=spin, daemon=True)
     th.start()
     try:
         yield ex
     finally:
-        ex.shutdown(timeout_sec=10.0)
+        stop.set()
         th.join(timeout=10.0)
         if th.is_alive():  # destroying a node the executor still spins crashes rclpy
             raise RuntimeError("the executor's thread did not stop within 10 s")
+        ex.shutdown(timeout_sec=10.0)
         for n in nodes:
             n.destroy_node()
 
