@@ -5,7 +5,9 @@ The recorded CDR bytes are published as they are (no deserialize round trip). Op
 --wait-for-subscribers S, --include-system-topics (/diagnostics, /parameter_events and /rosout are
 left out otherwise: they would speak for the live nodes). A topic whose type is not installed here
 (a vendor's) is skipped with a note; every channel of a topic is played, by one publisher.
-A publishing thread keeps the timing; the executor only serves ROS.
+A publishing thread keeps the timing; the executor only serves ROS. Publishers are reliable
+(10000 samples kept): at the end the player waits up to 2 s for reliable readers to acknowledge
+(as `ros2 bag play --wait-for-all-acked` does), best-effort readers take what arrives.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
@@ -53,6 +56,7 @@ def _interface_packages() -> set[str]:
 
 # what the live nodes publish about themselves: a recording's copy replayed would speak for them
 # (old OKs under a live status name, parameter changes in the owner's name)
+ACK_WAIT_S = 2.0  # s, at most, for reliable readers to acknowledge the last samples
 SYSTEM_TOPICS = frozenset({"/diagnostics", "/parameter_events", "/rosout"})
 GLOBAL_TOPICS = frozenset({"/clock", "/diagnostics", "/parameter_events", "/rosout", "/tf",
                            "/tf_static"})
@@ -185,6 +189,17 @@ class PlayerNode(Node):
             time.sleep(0.02)
         self.get_logger().warning("not every topic has a subscriber; playing anyway")
 
+    def _await_acks(self, timeout_s: float = ACK_WAIT_S) -> None:
+        """Before exiting, let reliable readers take what they have not acknowledged yet (a
+        reader still matching at the start asks for the first samples again); best-effort
+        readers acknowledge nothing and are not waited for."""
+        deadline = time.monotonic() + timeout_s
+        for p in set(self.pubs.values()):
+            left = deadline - time.monotonic()
+            if self._stop.is_set() or left <= 0:
+                return
+            p.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
+
     def _play(self) -> None:
         try:
             if self.wait_subs > 0:
@@ -193,6 +208,7 @@ class PlayerNode(Node):
                 self._play_once()
                 if not self.loop:
                     break
+            self._await_acks()
         except BagError as e:
             self.get_logger().error(str(e))
             self.exit_code = 2

@@ -43,6 +43,16 @@ def spinning(*nodes):
             n.destroy_node()
 
 
+def reliable_sensors() -> list:
+    """Parameter overrides for a comparator that takes the replayed sensors reliably: a
+    replay's first samples are not lost while its reader is still matching the player's
+    writer (best effort, the default, lost the whole of a 0.4 s bag once in a loaded CI)."""
+    from rclpy.parameter import Parameter
+
+    return [Parameter(f"qos_overrides./{t}.subscription.reliability", value="reliable")
+            for t in ("rocker/accel", "camshaft/tacho")]
+
+
 def wait_for(pred, timeout: float, what: str = "condition"):
     """Poll pred until it is truthy (returned) or fail after timeout s."""
     t0 = time.monotonic()

@@ -18,7 +18,7 @@ from ked_twin.analysis import stream as st
 from ked_twin.nodes.comparator_node import BAD_MESSAGES, ComparatorNode
 from test.analysis.bad_bags import make
 
-from .rosutil import ros_context, spinning, wait_for
+from .rosutil import reliable_sensors, ros_context, spinning, wait_for
 from .test_replay import play
 
 pytestmark = pytest.mark.ros
@@ -82,7 +82,7 @@ def test_bad_input_gets_a_diagnostic_and_the_node_runs_on(tmp_path, case):
     name, level, words, args = CASES[case]
     bag = make(case, tmp_path)
     with ros_context():
-        comp, probe = ComparatorNode(), DiagProbe()
+        comp, probe = ComparatorNode(parameter_overrides=reliable_sensors()), DiagProbe()
         with spinning(comp, probe):
             replay(bag, probe, args, lambda: probe.find(name, level, words))
             if level == WARN:  # the rest of the recording is still compared
@@ -98,7 +98,7 @@ def test_handled_input_is_compared_at_its_own_speed(tmp_path, case):
     bag = make(case, tmp_path)
     n = len(good().tacho) - 1 + (5 if case == "speed_change" else 0)
     with ros_context():
-        comp, probe = ComparatorNode(), DiagProbe()
+        comp, probe = ComparatorNode(parameter_overrides=reliable_sensors()), DiagProbe()
         with spinning(comp, probe):
             replay(bag, probe, (), lambda: comp.cycles_compared >= n - 1)
     assert not probe.find("ked_comparator", ERROR, "")
@@ -113,7 +113,7 @@ def test_short_recordings_compare_nothing(tmp_path, case):
     """One whole cycle (or none) cannot be told from a glitch: nothing is compared."""
     bag = make(case, tmp_path)
     with ros_context():
-        comp, probe = ComparatorNode(), DiagProbe()
+        comp, probe = ComparatorNode(parameter_overrides=reliable_sensors()), DiagProbe()
         with spinning(comp, probe):
             replay(bag, probe, (), lambda: comp.received_accel > 0)
             time.sleep(1.0)  # what was cut would be compared by now

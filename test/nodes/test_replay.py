@@ -15,7 +15,7 @@ from ked_twin.nodes.comparator_node import ComparatorNode
 from ked_twin.plant.bagio import write_bag
 from ked_twin.plant.plant import PlantConfig, simulate
 
-from .rosutil import ros_context, spinning, wait_for
+from .rosutil import reliable_sensors, ros_context, spinning, wait_for
 
 pytestmark = pytest.mark.ros
 PLAYER = [sys.executable, "-m", "ked_twin.nodes.bag_player"]
@@ -45,7 +45,7 @@ def offline(bag: Path, twins: TwinCache):
 
 def test_replay_gives_offline_errors(recording):
     with ros_context():
-        comp = ComparatorNode()
+        comp = ComparatorNode(parameter_overrides=reliable_sensors())
         expected = offline(recording, TwinCache(comp.machine))
         with spinning(comp):
             proc = play(recording)
@@ -68,13 +68,9 @@ def test_rate_4_drops_nothing(recording):
     """At 4x (20 kHz) every sample reaches a reliable comparator: the player's pacing skips
     none and the comparator's drain counts each. Best effort (the default) may drop some when
     the machine is saturated, as its QoS allows: that throughput is bench_nodes' to show."""
-    from rclpy.parameter import Parameter
-
     n_accel = read_recording(recording).t.size
-    reliable = [Parameter(f"qos_overrides./{t}.subscription.reliability", value="reliable")
-                for t in ("rocker/accel", "camshaft/tacho")]
     with ros_context():
-        comp = ComparatorNode(parameter_overrides=reliable)
+        comp = ComparatorNode(parameter_overrides=reliable_sensors())
         assert comp._accel_sub.qos_profile.reliability == ReliabilityPolicy.RELIABLE
         with spinning(comp):
             proc = play(recording, "--rate", "4")
