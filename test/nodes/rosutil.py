@@ -46,7 +46,7 @@ def spinning(*nodes):
 def reliable_sensors() -> list:
     """Parameter overrides for a comparator that takes the replayed sensors reliably: a
     replay's first samples are not lost while its reader is still matching the player's
-    writer (best effort, the default, lost the whole of a 0.4 s bag once in a loaded CI)."""
+    writer (best effort, the default, lost the whole of a 16 ms bag once in a loaded CI)."""
     from rclpy.parameter import Parameter
 
     return [Parameter(f"qos_overrides./{t}.subscription.reliability", value="reliable")
