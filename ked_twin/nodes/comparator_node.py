@@ -153,7 +153,7 @@ PARAMETERS = (  # what the node declares, in this order, and what --help lists
 INTERFACES = (  # (kind, name, type, what) for --help
     ("subscribes", "rocker/accel", "sensor_msgs/Imu", "the machine's accelerometer, SENSOR_DATA "
      "(-p qos_overrides./rocker/accel.subscription.reliability:=reliable: every sample of a "
-     "reliable source)"),
+     "reliable source; the name holds the topic as resolved, /ns/rocker/accel in /ns)"),
     ("subscribes", "camshaft/tacho", "sensor_msgs/TimeReference", "its tachometer, SENSOR_DATA "
      "(qos_overrides. likewise)"),
     ("subscribes", "/parameter_events", "rcl_interfaces/ParameterEvent",
@@ -222,7 +222,8 @@ class ComparatorNode(Node):
         self.cycles_compared = 0
         qos = msgs.sensor_qos()
         # best effort by default; `-p qos_overrides./rocker/accel.subscription.reliability:=
-        # reliable` (the standard ROS override) takes every sample from a reliable source
+        # reliable` (the standard ROS override, named by the resolved topic: namespace and
+        # remaps included) takes every sample from a reliable source
         over = QoSOverridingOptions.with_default_policies()
         self._accel_sub = self.create_subscription(Imu, "rocker/accel", self._on_accel, qos,
                                                    raw=True, qos_overriding_options=over)
