@@ -34,6 +34,8 @@ NEWTON_TOL_MAX = 5e-3  # ... or as well as the branch's own, up to 0.5 %
 STALL_TOL = 1.5e-3     # below this, a step that no longer helps is the scheme's jitter (an
 #                        unbalance fit at 251.3 rpm: torque 0.8961 without the rule, 0.8946 at
 #                        1.5e-3, 0.9144 at 3e-3, along its flat valley; the truth 0.9)
+STALL_OVER_OWN = 1.5   # ... or this times the branch's own cycle-to-cycle change
+OWN_REPEAT_CAP = 1e-2  # ... counted up to 1 % (a rattling branch's 5 % is no repeat at all)
 
 
 def grid_size(rpm: float, fs: float) -> int:
@@ -121,6 +123,15 @@ class Evaluator:
         repeats to 0.6-0.8 %: Newton to 0.1 % stalled at 0.2 % and spent 30 cycles a solve)."""
         return min(max(NEWTON_TOL, self.nominal_change), NEWTON_TOL_MAX)
 
+    @property
+    def stall_tol(self) -> float:
+        """Cycle change below which a fit's shooting that a carried-over Jacobian no longer
+        improves has reached the scheme's jitter: STALL_TOL, or the branch's own repeat (x
+        STALL_OVER_OWN, up to OWN_REPEAT_CAP) where that is worse. At 124.7 rpm the branch
+        repeats to 0.8 %: a fit's solve cannot beat that, and each went on to a fresh Jacobian
+        and a five-step line search (313 Jacobians for 302 solves of a process load)."""
+        return max(STALL_TOL, STALL_OVER_OWN * min(self.nominal_change, OWN_REPEAT_CAP))
+
     def set_offset(self, offset: float) -> None:
         """Re-align to a tachometer at cam angle `offset` rad (cheap: no model run)."""
         self.offset = offset
@@ -155,7 +166,7 @@ class Evaluator:
         ss = steady_state(m2, self.rpm, p=p, tab=nodes, x0=x0, max_newton=6,
                           check_cycles=2, steps_per_period=self.steps,
                           jacobian=self._jacobian_at(near), newton_tol=self.newton_tol,
-                          stall_tol=STALL_TOL)
+                          stall_tol=self.stall_tol)
         if ss.change > max(5e-3, 3 * self.nominal_change):
             ss = _better(ss, m2, self.rpm, p, nodes, x0, self.steps)
         out = (ss.cycle, ss.x0)
