@@ -100,15 +100,15 @@ def experiments_of(rec: Recording, R_a: float, source: str) -> tuple[list[Experi
     return exps, notes
 
 
-def attach_twins(exps: list[Experiment], m: Machine,
-                 say: Callable[[str], None]) -> list[tuple[float, float]]:
-    """Each experiment's evaluator on the branch closest to its cycles; (offset, uncertainty)
-    rad of the tachometer from each."""
+def attach_twins(exps: list[Experiment], m: Machine, say: Callable[[str], None],
+                 workers: int = 1) -> list[tuple[float, float]]:
+    """Each experiment's evaluator on the branch closest to its cycles (its starts solved on
+    `workers` threads); (offset, uncertainty) rad of the tachometer from each."""
     own = fx.from_machine(m)
     info = []
     for e in exps:
         m0, p, nodes = fx.apply(m, e.rpm, own)
-        branches = find_branches(m0, e.rpm, p, nodes, spp=STEPS)
+        branches = find_branches(m0, e.rpm, p, nodes, spp=STEPS, workers=workers)
         n = e.fit.shape[1]
         target = e.fit_mean
         # a recording that repeats its cycle is not on a branch that does not: such a branch
@@ -171,7 +171,7 @@ def analyse(recordings: list[tuple[Recording, str]], m: Machine,
                 notes.append(f"{e.rpm:.1f} rpm is outside {CHECKED_RPM[0]:.0f}-"
                              f"{CHECKED_RPM[1]:.0f} rpm, where the nominal model has been "
                              "checked against MODEL.md")
-        info = attach_twins(ex, m, say)
+        info = attach_twins(ex, m, say, workers)
         # one tachometer per recording: one offset, the experiments' estimates weighted
         phis = np.array([v[0] for v in info])
         us = np.array([max(v[1], 1e-6) for v in info])

@@ -10,7 +10,10 @@ states of neighbouring speeds (continuation). Angles rad, speeds rpm, accelerati
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 
@@ -88,42 +91,62 @@ def _at_speed(p: np.ndarray, rpm: float, m: Machine) -> np.ndarray:
     return q
 
 
-def _starts(m: Machine, rpm: float, p, tab, seed: int, neighbours: tuple[float, ...], spp):
-    """(origin, start state or None for shooting from rest) in the order they are tried."""
-    yield "shooting from the rigid state", None
-    rest = transient(m, rpm, p=p, tab=tab, spp=spp)
-    yield "run-up from rest", rest
-    rng = np.random.default_rng(seed)
-    for k, amp in enumerate((0.05, 0.3)):
+def _start_jobs(m: Machine, rpm: float, p, tab, seed: int, neighbours: tuple[float, ...],
+                spp) -> list[Callable[[], Iterator[tuple[str, np.ndarray | None]]]]:
+    """The starts, as independent jobs each yielding (origin, start state or None for shooting
+    from rest): the run-up from rest and the states perturbed from it are one job. Listed in
+    the order their branches are collected, whichever job finishes first."""
+    def rigid():
+        yield "shooting from the rigid state", None
+
+    def from_rest():
+        rest = transient(m, rpm, p=p, tab=tab, spp=spp)
+        yield "run-up from rest", rest
+        rng = np.random.default_rng(seed)
+        for k, amp in enumerate((0.05, 0.3)):
+            x = rest.copy()
+            x[5:] *= 1.0 + amp * rng.standard_normal(5)
+            yield f"perturbed {amp:.0%} ({k + 1})", transient(m, rpm, x, 20.0, p, tab, spp)
         x = rest.copy()
-        x[5:] *= 1.0 + amp * rng.standard_normal(5)
-        yield f"perturbed {amp:.0%} ({k + 1})", transient(m, rpm, x, 20.0, p, tab, spp)
-    x = rest.copy()
-    x[6] *= 1.25  # the camshaft swinging hard: the wild side of a multistable speed
-    yield "high amplitude", transient(m, rpm, x, 20.0, p, tab, spp)
-    for r in neighbours:
-        if r > 0:  # the same machine, effects and all, at the neighbouring speed
-            pr = None if p is None else _at_speed(p, r, m)
-            x = steady_state(m, r, p=pr, tab=tab,
-                             x0=transient(m, r, seconds=30.0, p=pr, tab=tab, spp=spp),
-                             steps_per_period=spp).x0
-            yield f"continued from {r:g} rpm", transient(m, rpm, x, 10.0, p, tab, spp)
+        x[6] *= 1.25  # the camshaft swinging hard: the wild side of a multistable speed
+        yield "high amplitude", transient(m, rpm, x, 20.0, p, tab, spp)
+
+    def continued(r: float):
+        # the same machine, effects and all, at the neighbouring speed
+        pr = None if p is None else _at_speed(p, r, m)
+        x = steady_state(m, r, p=pr, tab=tab,
+                         x0=transient(m, r, seconds=30.0, p=pr, tab=tab, spp=spp),
+                         steps_per_period=spp).x0
+        yield f"continued from {r:g} rpm", transient(m, rpm, x, 10.0, p, tab, spp)
+
+    return [rigid, from_rest, *(partial(continued, r) for r in neighbours if r > 0)]
 
 
 def find_branches(m: Machine, rpm: float, p: np.ndarray | None = None,
                   tab: np.ndarray | None = None, seed: int = 0,
                   neighbours: tuple[float, ...] | None = None,
-                  check_cycles: int = 6, spp: float = STEPS_PER_PERIOD) -> list[Branch]:
+                  check_cycles: int = 6, spp: float = STEPS_PER_PERIOD,
+                  workers: int = 1) -> list[Branch]:
     """The distinct steady responses of machine m at rpm, periodic ones first, then by change.
 
-    spp: integration steps per period of the highest mode (integrate.STEPS_PER_PERIOD)."""
+    spp: integration steps per period of the highest mode (integrate.STEPS_PER_PERIOD).
+    workers: threads the starts are solved on (the kernels release the GIL); the branches
+    and their order are the same for any number."""
     if neighbours is None:
         neighbours = (rpm - 15.0, rpm + 15.0)
+
+    def solve(job) -> list[Branch]:
+        return [Branch(steady_state(m, rpm, p=p, tab=tab, x0=x, check_cycles=check_cycles,
+                                    steps_per_period=spp), origin) for origin, x in job()]
+
+    jobs = _start_jobs(m, rpm, p, tab, seed, neighbours, spp)
+    if workers > 1:
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            solved = list(pool.map(solve, jobs))
+    else:
+        solved = [solve(j) for j in jobs]
     found: list[Branch] = []
-    for origin, x in _starts(m, rpm, p, tab, seed, neighbours, spp):
-        ss = steady_state(m, rpm, p=p, tab=tab, x0=x, check_cycles=check_cycles,
-                          steps_per_period=spp)
-        b = Branch(ss, origin)
+    for b in (b for bs in solved for b in bs):
         a = b.mean_accel
         same = [k for k, o in enumerate(found) if cycle_change(a, o.mean_accel) <= SAME_BRANCH]
         if not same:

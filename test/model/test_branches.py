@@ -37,3 +37,12 @@ def test_a_stalled_shooting_is_replaced_by_a_converged_solve_of_the_same_cycle()
     bs = find_branches(nominal(), rpm, spp=STEPS)
     assert len(bs) == 1 and bs[0].periodic and bs[0].change < 0.005
     assert bs[0].origin != "shooting from the rigid state"
+
+
+def test_starts_solved_side_by_side_find_the_same_branches_in_the_same_order():
+    """workers only spreads the starts over threads: at a multistable speed the branches, their
+    origins and their states are those of the one-thread search, bit for bit."""
+    one = find_branches(nominal(), 175.0)
+    two = find_branches(nominal(), 175.0, workers=2)
+    assert [b.origin for b in two] == [b.origin for b in one]
+    assert all(np.array_equal(a.x0, b.x0) for a, b in zip(one, two, strict=True))
