@@ -284,6 +284,7 @@ class FitView(Protocol):
     nominal: np.ndarray
     gamma5: np.ndarray
     alpha2: np.ndarray
+    floor: float  # NRMSE the twin cannot beat on this target (0: not known)
 
     @property
     def evals(self) -> int: ...
@@ -304,8 +305,9 @@ class View:
     """An evaluator with effects already underneath: predict(e) is the model with base + e,
     solved from the branch's state or, in a view near(e0), from base + e0's."""
 
-    def __init__(self, ev: Evaluator, base: Effects = (), start: Effects | None = None):
-        self.ev, self.base, self.start = ev, tuple(base), start
+    def __init__(self, ev: Evaluator, base: Effects = (), start: Effects | None = None,
+                 floor: float = 0.0):
+        self.ev, self.base, self.start, self.floor = ev, tuple(base), start, floor
         self.m = ev.m
         self.nominal, self.gamma5, self.alpha2 = ev.predict_all(self.base)
 
@@ -329,7 +331,7 @@ class View:
         """This view, its solves started from the settled state of base + effect."""
         start = self._with(effect)
         self.ev.predict(start, self.start)
-        return View(self.ev, self.base, start)
+        return View(self.ev, self.base, start, self.floor)
 
     @property
     def offset_deg(self) -> float:
@@ -338,7 +340,8 @@ class View:
 
     def shifted(self, deg: float) -> View:
         """This view with base's tachometer correction set to deg (no model run)."""
-        return View(self.ev, self._with(Effect("tacho_offset", {"deg": float(deg)})), self.start)
+        return View(self.ev, self._with(Effect("tacho_offset", {"deg": float(deg)})), self.start,
+                    self.floor)
 
 
 class Stack:
@@ -346,9 +349,9 @@ class Stack:
     (its measured rms relative to the first's), so that a fast speed does not outweigh a
     slow one."""
 
-    def __init__(self, views: Sequence[View], scales: Sequence[float]):
+    def __init__(self, views: Sequence[View], scales: Sequence[float], floor: float = 0.0):
         self.views, self.scales = list(views), [float(s) for s in scales]
-        self.m = self.views[0].m
+        self.m, self.floor = self.views[0].m, floor
         self.nominal = self._cat([v.nominal for v in self.views])
         self.gamma5 = np.concatenate([v.gamma5 for v in self.views])
         self.alpha2 = np.concatenate([v.alpha2 for v in self.views])
@@ -367,11 +370,11 @@ class Stack:
         return self._cat([fn(v) for v in self.views])
 
     def near(self, effect: Effect) -> Stack:
-        return Stack([v.near(effect) for v in self.views], self.scales)
+        return Stack([v.near(effect) for v in self.views], self.scales, self.floor)
 
     @property
     def offset_deg(self) -> float:
         return self.views[0].offset_deg
 
     def shifted(self, deg: float) -> Stack:
-        return Stack([v.shifted(deg) for v in self.views], self.scales)
+        return Stack([v.shifted(deg) for v in self.views], self.scales, self.floor)

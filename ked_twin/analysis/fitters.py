@@ -388,6 +388,8 @@ def fit_meshing(ev: FitView, target: np.ndarray) -> dict[str, float]:
 LOAD_OFFSETS_DEG = np.arange(-3.0, 3.01, 0.25)  # the tachometer's corrections screened with a load
 OFFSET_KEY = "tacho_offset"  # a fitter's own estimate of the tachometer's correction, deg
 SHIFT_GAIN = 0.2  # a load's correction taken where it removes this share of the window's sse
+LOAD_SCAN_DEG = 6.0       # a window's edges are scanned this far either side
+LOAD_SECOND_FLOOR = 1.5   # a refined load left above this x the floor tries another start
 
 
 def _windows(S: np.ndarray, r: np.ndarray, t_hi: float, width: int
@@ -413,16 +415,39 @@ def _windows(S: np.ndarray, r: np.ndarray, t_hi: float, width: int
 
 
 def _load_start(ev: FitView, target: np.ndarray, windows: list[tuple[float, dict]]
-                ) -> tuple[dict[str, float], float]:
-    """The best of the screen's leading windows (and their edges moved onto the residual's
-    jumps, where the edges step the acceleration) on the full model, with its sse."""
+                ) -> list[tuple[float, dict[str, float]]]:
+    """The screen's leading windows (and their edges moved onto the residual's jumps, where
+    the edges step the acceleration) on the full model, as (sse, parameters), best first."""
     top = _dedupe([p for _, p in windows], ("from_deg", "to_deg"), 5.0, 6)
     jumps = _jumps(target - ev.nominal, ev.alpha2)
     top += [{**p, e: j} for p in top[:3] for e in ("from_deg", "to_deg") for j in jumps
             if abs((j - p[e] + 180) % 360 - 180) < 30]
     costs = [sse(ev, target, "process_load", p) for p in top]
-    i = int(np.argmin(costs))
-    return top[i], costs[i]
+    order = np.argsort(costs, kind="stable")
+    return [(costs[i], top[i]) for i in order]
+
+
+def _other_basin(ev: FitView, target: np.ndarray, starts: list[tuple[float, dict]],
+                 q: dict[str, float], t_hi: float) -> dict[str, float]:
+    """q, refined from the best start, or the next start out of its edge scan's reach refined
+    too, where that fits better: tried where q matters (removes half of the residual) and is
+    still above LOAD_SECOND_FLOOR x the floor. The cost ripples with the rocker's ringing, and
+    the screen ranks windows by a linear superposition that a load near the dwell does not
+    obey (at 180 rpm, 0.5 N m over 100-140 deg: the response to 0.25 N m, doubled, is 43 %
+    off the response to 0.5). There the best start, 102-130 deg, was refined to 93-130 at 0.029
+    NRMSE and the next, 102-140, reaches the truth's 0.005."""
+    cost = sse(ev, target, "process_load", q)
+    n0 = float(np.sum((ev.nominal - target) ** 2))
+    if cost >= 0.5 * n0 or cost <= (LOAD_SECOND_FLOOR * ev.floor) ** 2 * float(target @ target):
+        return q
+    first = starts[0][1]
+    other = next((p for _, p in starts[1:] if max(
+        abs((p[k] - first[k] + 180.0) % 360.0 - 180.0) for k in ("from_deg", "to_deg"))
+        > LOAD_SCAN_DEG), None)
+    if other is None:
+        return q
+    q2 = _load_local(ev, target, other, t_hi)
+    return q2 if sse(ev, target, "process_load", q2) < cost else q
 
 
 def _load_local(ev: FitView, target: np.ndarray, best: dict[str, float], t_hi: float
@@ -435,7 +460,7 @@ def _load_local(ev: FitView, target: np.ndarray, best: dict[str, float], t_hi: f
     q = dict(best)
     for _ in range(2):
         for edge in ("from_deg", "to_deg"):
-            grid = q[edge] + np.arange(-6.0, 6.01, 0.5)
+            grid = q[edge] + np.arange(-LOAD_SCAN_DEG, LOAD_SCAN_DEG + 0.01, 0.5)
             costs = [sse(ev, target, "process_load", {**q, edge: float(v)}) for v in grid]
             q[edge] = float(grid[int(np.argmin(costs))])
         q = coordinate(ev, target, "process_load", q, {
@@ -510,14 +535,15 @@ def fit_process_load(ev: FitView, target: np.ndarray) -> dict[str, float]:
 
     S = np.array([_linear(ev, sector(float(a)), T0) for a in range(0, 360, width)])
     windows = _windows(S, target - ev.nominal, t_hi, width)
-    q = _load_local(ev, target, _load_start(ev, target, windows)[0], t_hi)
+    starts = _load_start(ev, target, windows)
+    q = _other_basin(ev, target, starts, _load_local(ev, target, starts[0][1], t_hi), t_hi)
     view, cost = ev, sse(ev, target, "process_load", q)
     d0 = ev.offset_deg
     views = {float(d): ev.shifted(d0 + float(d)) for d in LOAD_OFFSETS_DEG if d != 0.0}
     screens = {d: _windows(S, target - v.nominal, t_hi, width) for d, v in views.items()}
     d = min(screens, key=lambda d: screens[d][0][0])
     if screens[d][0][0] < windows[0][0]:  # a correction the screen likes better
-        start, cost_d = _load_start(views[d], target, screens[d])
+        cost_d, start = _load_start(views[d], target, screens[d])[0]
         if cost_d < cost:
             q_d = _load_local(views[d], target, start, t_hi)
             c_d = sse(views[d], target, "process_load", q_d)

@@ -148,12 +148,20 @@ class Candidate:
         return (*self.base, self.effect)
 
 
+def floor2_of(exps: list[Experiment]) -> float:
+    """Mean square NRMSE the twin cannot beat: the cycles' spread, the twin's own repeat and
+    its floor against an independent machine (not its step sensitivity with effects)."""
+    return float(np.mean([e.spread**2 + min(e.ev.nominal_change, OWN_REPEAT_MAX)**2
+                          for e in exps])) + MODEL_FLOOR**2
+
+
 def _fit_view(exps: list[Experiment], base: Effects):
     """What a fitter sees: the model with base underneath over every experiment (one View, or
-    a Stack weighted by scale), and the fit cycles' means it is fitted to."""
-    views = [View(e.ev, base) for e in exps]
+    a Stack weighted by scale), with the floor, and the fit cycles' means it is fitted to."""
+    floor = math.sqrt(floor2_of(exps))
+    views = [View(e.ev, base, floor=floor) for e in exps]
     s0 = exps[0].scale
-    ev = views[0] if len(views) == 1 else Stack(views, [e.scale / s0 for e in exps])
+    ev = views[0] if len(views) == 1 else Stack(views, [e.scale / s0 for e in exps], floor)
     return ev, np.concatenate([e.fit_mean / (e.scale / s0) for e in exps])
 
 
@@ -211,8 +219,7 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
            progress: Callable[[str], None] | None = None, workers: int = 2) -> Selection:
     """Forward selection (module docstring) over the experiments' select cycles."""
     say = progress or (lambda s: print(s, file=sys.stderr))
-    floor2 = float(np.mean([e.spread**2 + min(e.ev.nominal_change, OWN_REPEAT_MAX)**2
-                            for e in exps])) + MODEL_FLOOR**2
+    floor2 = floor2_of(exps)
     floor = math.sqrt(floor2)
     if any(not e.ev.nominal_periodic and e.spread > NO_REPEAT_SPREAD for e in exps):
         return Selection((), "no repeating cycle at this speed: the machine's cycles differ by "

@@ -132,6 +132,22 @@ def test_process_load_residual_is_described_in_its_window(tmp_path):
     assert abs(p["from_deg"] - 215.0) < 10 and abs(p["to_deg"] - 262.0) < 10
 
 
+def test_a_small_load_ending_in_the_dwell_is_fitted_out_of_the_first_starts_basin(tmp_path):
+    """At 180 rpm a 0.5 N m load over 100-140 deg responds far from the sectors' superposition
+    the screen ranks by: the best start (102-130) refines into a ripple of the cost at 0.03
+    NRMSE, torque 26 % high. The next start out of the edge scan's reach is refined too."""
+    load = {"name": "process_load",
+            "parameters": {"torque": 0.5, "from_deg": 100.0, "to_deg": 140.0}}
+    rec = simulate(PlantConfig(rpm=180.0, cycles=10, seed=7, noise_rel=0.005), [load])
+    r = run(tmp_path, rec)
+    assert [e["name"] for e in r["effects"]] == ["process_load"], r["effects"]
+    p, u = r["effects"][0]["parameters"], r["effects"][0]["uncertainty"]
+    assert abs(p["torque"] / 0.5 - 1.0) < 0.1 and abs(p["to_deg"] - 140.0) < 3.0, p
+    # the rocker hardly moves where the window starts: a Coulomb load there does little
+    assert abs(p["from_deg"] - 100.0) < max(10.0, 3.0 * u["from_deg"]), (p, u)
+    assert r["error_after"]["nrmse"] < 0.015, r["error_after"]
+
+
 @pytest.mark.parametrize("deg", [1.0, 3.0, 10.0])
 def test_tachometer_offset_is_estimated_and_blames_nothing(tmp_path, deg):
     rec = simulate(PlantConfig(rpm=250.0, cycles=8, seed=20 + int(deg), noise_rel=0.003,
