@@ -11,6 +11,7 @@ the effect's own (effects.SPECS).
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable, Sequence
 from functools import partial
@@ -238,6 +239,17 @@ def fit_gravity(ev: FitView, target: np.ndarray) -> dict[str, float]:
     return {"phase": float(math.atan2(-w, u) % TWO_PI)}
 
 
+ANOTHER_START_FLOOR = 1.5  # a refined fit left above this x the floor tries another start
+
+
+def _worth_another(ev: FitView, target: np.ndarray, cost: float) -> bool:
+    """Whether a positional fit refined from its best start, leaving sse cost, is worth
+    refining from another: it matters (removes half of the residual) and is still above
+    ANOTHER_START_FLOOR x the floor, where the truth would reach the floor."""
+    n0 = float(np.sum((ev.nominal - target) ** 2))
+    return 0.5 * n0 > cost > (ANOTHER_START_FLOOR * ev.floor) ** 2 * float(target @ target)
+
+
 def _ddt2(x: np.ndarray, view: View) -> np.ndarray:
     """Second time derivative of a periodic signal on a view's grid (1/s^2)."""
     dt = 60.0 / view.ev.rpm / x.size
@@ -264,11 +276,13 @@ def _best_of(ev, target, name, cands: list[dict[str, float]], size: str, probe: 
 def fit_profile(ev: FitView, target: np.ndarray) -> dict[str, float]:
     """A bump or dent on the cam: its response at a few widths and coarse centres, each shifted
     over the grid to every centre near it and sized on the linear response (the best centre to
-    a grid point, either sign); the best of them on the full model, then refined. At speed a
-    narrow bump's ringing moves with its centre by a grid point's worth: 5-degree steps at one
-    width had mistaken an 11-degree bump at 369 rpm for a dent 7 degrees on (0.13 against 0.03)."""
+    a grid point); the best of them on the full model, then refined. At speed a narrow bump's
+    ringing moves with its centre by a grid point's worth: 5-degree steps at one width had
+    mistaken an 11-degree bump at 369 rpm for a dent 7 degrees on (0.13 against 0.03). A bump
+    and a dent are screened on responses of their own: the follower answers a dent otherwise
+    (at 250 rpm a 0.6 mrad dent's response is 65 % off minus a bump's; screened on the bump's
+    alone it was fitted as a bump, at 0.063 NRMSE against the truth's 0.004)."""
     h_lo, h_hi = bounds("cam_profile_error")["height"]
-    w_lo, w_hi = bounds("cam_profile_error")["width_deg"]
     probe = 1e-3
     r = target - ev.nominal
     rr = float(r @ r)
@@ -277,18 +291,18 @@ def fit_profile(ev: FitView, target: np.ndarray) -> dict[str, float]:
     reach = round(0.5 * PROFILE_STEP_DEG / dpp) + 1
     lag = _Lagged(r, sizes)
     screened = []
-    for w in PROFILE_WIDTHS:
-        for c0 in np.arange(0.0, 360.0, PROFILE_STEP_DEG):
-            def make(v: float, c0: float = float(c0), w: float = w) -> Effect:
-                return Effect("cam_profile_error",
-                              {"height": v, "center_deg": c0, "width_deg": w})
-            s1 = _linear(ev, make, probe)
-            ss = float(s1 @ s1)
-            if ss == 0.0:
-                continue
-            ds = range(-reach, reach + 1)  # the response moved d grid points later
-            for d, dot in zip(ds, lag.dots(s1, [d * dpp for d in ds]), strict=True):
-                k = float(dot) / ss
+    for w, c0, sign in itertools.product(PROFILE_WIDTHS, np.arange(0.0, 360.0, PROFILE_STEP_DEG),
+                                         (1.0, -1.0)):
+        def make(v: float, c0: float = float(c0), w: float = w) -> Effect:
+            return Effect("cam_profile_error", {"height": v, "center_deg": c0, "width_deg": w})
+        s1 = _linear(ev, make, sign * probe)  # a bump's response, or a dent's
+        ss = float(s1 @ s1)
+        if ss == 0.0:
+            continue
+        ds = range(-reach, reach + 1)  # the response moved d grid points later
+        for d, dot in zip(ds, lag.dots(s1, [d * dpp for d in ds]), strict=True):
+            k = float(dot) / ss
+            if k * sign > 0.0:  # sized on its own side's response
                 screened.append((rr - k * k * ss, {"height": float(np.clip(k, h_lo, h_hi)),
                                                    "center_deg": float((c0 + d * dpp) % 360.0),
                                                    "width_deg": w}))
@@ -301,7 +315,30 @@ def fit_profile(ev: FitView, target: np.ndarray) -> dict[str, float]:
             top.append(q)
         if len(top) == PROFILE_KEEP:
             break
-    best = min(top, key=lambda q: sse(ev, target, "cam_profile_error", q))
+    costs = [sse(ev, target, "cam_profile_error", q) for q in top]
+    best = top[int(np.argmin(costs))]
+    q = _refine_profile(ev, target, best)
+    if _worth_another(ev, target, sse(ev, target, "cam_profile_error", q)):
+        # the best start of the other sign, refined too: a dent just after a bump's place
+        # mimics the bump (a 0.9 mrad bump at 296 deg was refined as a dent at 305 deg)
+        other = [(c, t) for c, t in zip(costs, top, strict=True)
+                 if t["height"] * best["height"] < 0.0]
+        if not other:
+            other = [(c, t) for c, t in screened if t["height"] * best["height"] < 0.0][:1]
+        if other:
+            q2 = _refine_profile(ev, target, min(other, key=lambda x: x[0])[1])
+            if sse(ev, target, "cam_profile_error", q2) < sse(ev, target, "cam_profile_error",
+                                                              q):
+                q = q2
+    return q
+
+
+def _refine_profile(ev: FitView, target: np.ndarray, best: dict[str, float]
+                    ) -> dict[str, float]:
+    """A screened bump or dent refined on the full model: centre and width within a few
+    degrees and a share of the width, the height within its bounds."""
+    h_lo, h_hi = bounds("cam_profile_error")["height"]
+    w_lo, w_hi = bounds("cam_profile_error")["width_deg"]
     c, w = best["center_deg"], best["width_deg"]
     q = coordinate(ev, target, "cam_profile_error", best, {
         "height": (h_lo, h_hi), "center_deg": (c - 4, c + 4),
@@ -389,7 +426,6 @@ LOAD_OFFSETS_DEG = np.arange(-3.0, 3.01, 0.25)  # the tachometer's corrections s
 OFFSET_KEY = "tacho_offset"  # a fitter's own estimate of the tachometer's correction, deg
 SHIFT_GAIN = 0.2  # a load's correction taken where it removes this share of the window's sse
 LOAD_SCAN_DEG = 6.0       # a window's edges are scanned this far either side
-LOAD_SECOND_FLOOR = 1.5   # a refined load left above this x the floor tries another start
 
 
 def _windows(S: np.ndarray, r: np.ndarray, t_hi: float, width: int
@@ -430,15 +466,14 @@ def _load_start(ev: FitView, target: np.ndarray, windows: list[tuple[float, dict
 def _other_basin(ev: FitView, target: np.ndarray, starts: list[tuple[float, dict]],
                  q: dict[str, float], t_hi: float) -> dict[str, float]:
     """q, refined from the best start, or the next start out of its edge scan's reach refined
-    too, where that fits better: tried where q matters (removes half of the residual) and is
-    still above LOAD_SECOND_FLOOR x the floor. The cost ripples with the rocker's ringing, and
-    the screen ranks windows by a linear superposition that a load near the dwell does not
-    obey (at 180 rpm, 0.5 N m over 100-140 deg: the response to 0.25 N m, doubled, is 43 %
-    off the response to 0.5). There the best start, 102-130 deg, was refined to 93-130 at 0.029
-    NRMSE and the next, 102-140, reaches the truth's 0.005."""
+    too, where that fits better and q is worth another start (_worth_another). The cost
+    ripples with the rocker's ringing, and the screen ranks windows by a linear superposition
+    that a load near the dwell does not obey (at 180 rpm, 0.5 N m over 100-140 deg: the
+    response to 0.25 N m, doubled, is 43 % off the response to 0.5). There the best start,
+    102-130 deg, was refined to 93-130 at 0.029 NRMSE and the next, 102-140, reaches the
+    truth's 0.005."""
     cost = sse(ev, target, "process_load", q)
-    n0 = float(np.sum((ev.nominal - target) ** 2))
-    if cost >= 0.5 * n0 or cost <= (LOAD_SECOND_FLOOR * ev.floor) ** 2 * float(target @ target):
+    if not _worth_another(ev, target, cost):
         return q
     first = starts[0][1]
     other = next((p for _, p in starts[1:] if max(

@@ -148,6 +148,20 @@ def test_a_small_load_ending_in_the_dwell_is_fitted_out_of_the_first_starts_basi
     assert r["error_after"]["nrmse"] < 0.015, r["error_after"]
 
 
+def test_a_small_dent_is_a_dent(tmp_path):
+    """The follower answers a dent otherwise than minus a bump (65 % off at 250 rpm for a
+    0.6 mrad dent): screened on a bump's response alone it was fitted as a bump."""
+    dent = {"name": "cam_profile_error",
+            "parameters": {"height": -6e-4, "center_deg": 100.0, "width_deg": 10.0}}
+    rec = simulate(PlantConfig(rpm=250.0, cycles=10, seed=3, noise_rel=0.005), [dent])
+    r = run(tmp_path, rec)
+    assert [e["name"] for e in r["effects"]] == ["cam_profile_error"], r["effects"]
+    p = r["effects"][0]["parameters"]
+    assert abs(p["height"] / -6e-4 - 1.0) < 0.1, p
+    assert abs(p["center_deg"] - 100.0) < 2.0 and abs(p["width_deg"] / 10.0 - 1.0) < 0.1, p
+    assert r["error_after"]["nrmse"] < 0.015, r["error_after"]
+
+
 @pytest.mark.parametrize("deg", [1.0, 3.0, 10.0])
 def test_tachometer_offset_is_estimated_and_blames_nothing(tmp_path, deg):
     rec = simulate(PlantConfig(rpm=250.0, cycles=8, seed=20 + int(deg), noise_rel=0.003,
