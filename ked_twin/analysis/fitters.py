@@ -161,6 +161,9 @@ def _phase_pair(ev, target, make, probe: float, size_hi: float) -> tuple[float, 
     return float(min(math.hypot(u, w), size_hi)), float(math.atan2(w, u) % TWO_PI), err
 
 
+RIPPLE_PHASES = 6  # phases each order's linear size is tried at on the full model
+
+
 def fit_ripple(ev: FitView, target: np.ndarray) -> dict[str, float]:
     amp_hi = bounds("input_speed_ripple")["amplitude"][1]
     o_lo, o_hi = (round(v) for v in bounds("input_speed_ripple")["order"])
@@ -168,8 +171,15 @@ def fit_ripple(ev: FitView, target: np.ndarray) -> dict[str, float]:
     for order in range(o_lo, o_hi + 1):
         def make(a, ph, order=order):
             return Effect("input_speed_ripple", {"amplitude": a, "order": order, "phase": ph})
-        a, ph, err = _phase_pair(ev, target, make, 3e-3, amp_hi)
-        found.append((err, {"amplitude": a, "order": order, "phase": ph}))
+        a, ph, _ = _phase_pair(ev, target, make, 3e-3, amp_hi)
+        # the phase on the full model: the linear pair's is not where the belts' backlash
+        # engages (at 330 rpm an order-2 ripple's pair put it 210 deg off, order 2 ranked
+        # last of twelve, and order 10 was fitted; its own phase scan ranks it first)
+        for p in [{"amplitude": a, "order": order, "phase": float(f)} for f in
+                  (ph, *np.arange(RIPPLE_PHASES) * TWO_PI / RIPPLE_PHASES)]:
+            found.append((sse(ev, target, "input_speed_ripple", p), p))
+    found = [min((f for f in found if f[1]["order"] == o), key=lambda f: f[0])
+             for o in range(o_lo, o_hi + 1)]
     found.sort(key=lambda f: f[0])
     out = []
     for _, p in found[:3]:

@@ -162,6 +162,20 @@ def test_a_small_dent_is_a_dent(tmp_path):
     assert r["error_after"]["nrmse"] < 0.015, r["error_after"]
 
 
+def test_a_ripple_whose_linear_phase_is_wrong_is_found_by_its_phase_scan(tmp_path):
+    """At 330 rpm an order-2 ripple's linear pair puts its phase 210 deg off and ranks order 2
+    last: order 10 was fitted, a process load took the first round and the ripple came second."""
+    ripple = {"name": "input_speed_ripple",
+              "parameters": {"amplitude": 4e-3, "order": 2, "phase": 4.0}}
+    rec = simulate(PlantConfig(rpm=330.0, cycles=10, seed=5, noise_rel=0.005), [ripple])
+    r = run(tmp_path, rec)
+    assert [e["name"] for e in r["effects"]] == ["input_speed_ripple"], r["effects"]
+    p = r["effects"][0]["parameters"]
+    assert p["order"] == 2 and abs(p["amplitude"] / 4e-3 - 1.0) < 0.1, p
+    assert abs(math.remainder(p["phase"] - 4.0, 2 * math.pi)) < math.radians(10.0), p
+    assert r["error_after"]["nrmse"] < 0.015, r["error_after"]
+
+
 @pytest.mark.parametrize("deg", [1.0, 3.0, 10.0])
 def test_tachometer_offset_is_estimated_and_blames_nothing(tmp_path, deg):
     rec = simulate(PlantConfig(rpm=250.0, cycles=8, seed=20 + int(deg), noise_rel=0.003,
