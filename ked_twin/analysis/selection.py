@@ -323,12 +323,37 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
         reason = "no candidate"
     sel = Selection(chosen, reason, rounds, floor)
     if len(real_of(chosen)) > 1:
-        sel.effects = shake(exps, joint_refine(exps, backfit(exps, chosen, sweeps=2)),
-                            floor2_0, workers)
+        sel.effects = prune(exps, shake(exps, joint_refine(exps, backfit(exps, chosen, sweeps=2)),
+                                        floor2_0, workers), floor2_0, say)
+        if len(real_of(sel.effects)) < len(real_of(chosen)):
+            sel.reason += (f"; refined together, {_names(real_of(sel.effects))} "
+                           "explain as much alone")
     sel.ties = [ties.get(e.name, []) for e in sel.effects]
     sel.ambiguous = list(dict.fromkeys(n for t in sel.ties for n in t))
     sel.uncertainty = uncertainties(exps, sel.effects)
     return sel
+
+
+def prune(exps: list[Experiment], effects: Effects, floor2: float,
+          say: Callable[[str], None] = lambda _s: None) -> Effects:
+    """The backward step: an effect is dropped, the last chosen first, where the others leave
+    nothing to explain without it, or it no longer removes half of the error above the floor
+    that they leave (what it explained was taken over by an effect chosen after it, and its
+    size refined to nearly nothing). An effect that passed its admission rule and kept its
+    size passes this one."""
+    effs = tuple(effects)
+    for e in reversed(real_of(effs)):
+        if len(real_of(effs)) < 2:
+            break
+        rest = tuple(x for x in effs if x is not e)
+        cur = pooled(exps, "select", effs, weighted=True)[0]
+        without = pooled(exps, "select", rest, weighted=True)[0]
+        if (without**2 < 1.5 * floor2  # the rest leave nothing to explain (select's stop)
+                or without**2 - cur**2 < ADD_SHARE * (without**2 - floor2)):
+            say(f"  {e.name} dropped: without it select nrmse {without:.4f}, with it "
+                f"{cur:.4f}")
+            effs = rest
+    return effs
 
 
 def step_floor2(exps: list[Experiment], effects: Effects) -> float:

@@ -182,3 +182,27 @@ def test_a_load_is_fitted_with_the_tachometer_it_shifts():
     assert abs(p["from_deg"] - 215.0) < 1.0 and abs(p["to_deg"] - 262.0) < 1.0, p
     assert abs(p["torque"] - 1.5) < 0.4, p
     assert c.select_nrmse < 0.5 * pooled(exps, "select", (), weighted=True)[0], c
+
+
+def test_prune_drops_an_effect_the_others_took_over_and_keeps_a_real_pair():
+    """The backward step: a vestigial load beside the ripple that explains the recording goes
+    (as the selection once ended: a 0.0095 N m load beside an order-2 ripple at 330 rpm); a
+    play and an unbalance recorded together both stay."""
+    from ked_twin.analysis.selection import floor2_of, prune
+
+    ripple = Effect("input_speed_ripple", {"amplitude": 4e-3, "order": 2, "phase": 4.0})
+    load = Effect("process_load", {"torque": 0.0095, "from_deg": 106.0, "to_deg": 140.0})
+    exps = _experiments(simulate(PlantConfig(rpm=330.0, cycles=8, seed=5, noise_rel=0.005),
+                                 [ripple]))
+    for e in exps:  # as analyse leaves a tachometer estimated this near 0 (the ripple's bias)
+        e.ev.set_offset(0.0)
+    kept = prune(exps, (load, ripple), floor2_of(exps))
+    assert [e.name for e in kept] == ["input_speed_ripple"]
+
+    pair = (Effect("cam_backlash", {"g3": 0.0015}),
+            Effect("rocker_unbalance", {"torque": 0.5, "phase": 1.0}))
+    exps = _experiments(simulate(PlantConfig(rpm=200.0, cycles=8, seed=5, noise_rel=0.005),
+                                 list(pair)))
+    for e in exps:
+        e.ev.set_offset(0.0)
+    assert prune(exps, pair, floor2_of(exps)) == pair
