@@ -3,6 +3,7 @@ DAQs and real command lines give the player, the sim and the comparator."""
 
 from __future__ import annotations
 
+import signal
 import subprocess
 import time
 from pathlib import Path
@@ -59,8 +60,14 @@ class BusProbe(Node):
 
 
 def stop(proc: subprocess.Popen) -> str:
+    """End a node's process as Ctrl-C does (its endpoints leave the graph at once, where a
+    killed one's linger until their lease runs out), killed if it has not ended in 10 s."""
     if proc.poll() is None:
-        proc.kill()
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
     _out, err = proc.communicate(timeout=10)
     assert "Traceback" not in err, err
     return err
@@ -261,6 +268,11 @@ def test_two_players_on_one_topic_are_an_input_error(small_bag):
                 for p in (first, second):
                     if p is not None:
                         stop(p)
+                # the players' endpoints gone before the nodes are destroyed: destroying a
+                # node amid that discovery churn crashed rclpy once (a segfault in CI)
+                wait_for(lambda: not any(comp.get_publishers_info_by_topic(t) for t in
+                                         ("/rocker/accel", "/camshaft/tacho")), 10,
+                         "the players' endpoints to go")
     msg = named[0].message
     assert f"2 {TWO_SOURCES} /rocker/accel" in msg or f"2 {TWO_SOURCES} /camshaft/tacho" in msg
     assert "_NODE_NAME_UNKNOWN_" not in "".join(s.message for s in two_sources(0.0))
