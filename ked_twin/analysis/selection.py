@@ -326,8 +326,9 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
         sel.effects = prune(exps, shake(exps, joint_refine(exps, backfit(exps, chosen, sweeps=2)),
                                         floor2_0, workers), floor2_0, say)
         if len(real_of(sel.effects)) < len(real_of(chosen)):
-            sel.reason += (f"; refined together, {_names(real_of(sel.effects))} "
-                           "explain as much alone")
+            kept = real_of(sel.effects)
+            sel.reason += (f"; refined together, {_names(kept)} explain"
+                           f"{'s' if len(kept) == 1 else ''} as much without the others")
     sel.ties = [ties.get(e.name, []) for e in sel.effects]
     sel.ambiguous = list(dict.fromkeys(n for t in sel.ties for n in t))
     sel.uncertainty = uncertainties(exps, sel.effects)
