@@ -256,7 +256,7 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
             break
         fits = _fit_all(exps, names, chosen, say, workers)
         if not chosen and "tacho_offset" in candidates:
-            fits = _offset_refits(exps, fits, say, workers)
+            fits = _offset_refits(exps, fits, say, workers, floor2)
         rounds.append(fits)
         excess = cur**2 - floor2
         best = fits[0]
@@ -395,12 +395,14 @@ OFFSET_GAIN = 0.2       # ... and one that removes less of its fit error (a comp
 
 
 def _offset_refits(exps: list[Experiment], fits: list[Candidate], say: Callable[[str], None],
-                   workers: int) -> list[Candidate]:
+                   workers: int, floor2: float) -> list[Candidate]:
     """The leading candidates refitted with the offset: the offset found before any fit is
     pulled by what the nominal twin lacks (0.5 deg by a cam profile error), and an effect
     fitted half a degree off can lose to a wrong one. Where the offset moves on top of a
     candidate and removes a fifth of what it leaves, the two are backfitted (the offset costs
-    no model run) and kept if better."""
+    no model run) and kept if better. Where the best already leaves nothing to explain (the
+    selection's stop), no other can overtake it and only the best is refitted (at 124.7 rpm
+    the refit of a ripple far behind a load at the floor took 37 s, alone on one thread)."""
     def one(c: Candidate) -> Candidate:
         off = fit_candidate(exps, "tacho_offset", c.model)
         if (off.error is not None or abs(off.parameters["deg"]) < OFFSET_MOVE_DEG
@@ -422,6 +424,8 @@ def _offset_refits(exps: list[Experiment], fits: list[Candidate], say: Callable[
     # a candidate that explains less than the offset alone leaves the offset's work to it
     lead = [c for c in fits if c.name not in fx.NUISANCE and c.error is None
             and c.select_nrmse < alone][:OFFSET_TOP]
+    if lead and lead[0] is fits[0] and fits[0].select_nrmse**2 < 1.5 * floor2:
+        lead = lead[:1]
     with ThreadPoolExecutor(max_workers=workers) as pool:
         redone = dict(zip((c.name for c in lead), pool.map(one, lead), strict=True))
     return sorted((redone.get(c.name, c) for c in fits), key=lambda c: c.select_nrmse)
