@@ -256,8 +256,8 @@ def _worth_another(ev: FitView, target: np.ndarray, cost: float) -> bool:
     """Whether a positional fit refined from its best start, leaving sse cost, is worth
     refining from another: it matters (removes half of the residual) and is still above
     ANOTHER_START_FLOOR x the floor, where the truth would reach the floor."""
-    n0 = float(np.sum((ev.nominal - target) ** 2))
-    return 0.5 * n0 > cost > (ANOTHER_START_FLOOR * ev.floor) ** 2 * float(target @ target)
+    return (_removes_half(ev, target, cost)
+            and cost > (ANOTHER_START_FLOOR * ev.floor) ** 2 * float(target @ target))
 
 
 def _ddt2(x: np.ndarray, view: View) -> np.ndarray:
@@ -535,10 +535,11 @@ def _best_shift(ev: FitView, target: np.ndarray, q: dict[str, float], view: FitV
     return ev.shifted(float(r.x)) if r.fun < sse(view, target, "process_load", q) else view
 
 
-def _load_matters(view: FitView, target: np.ndarray, cost: float) -> bool:
-    """Whether a load fitted under view's correction, leaving sse cost, removes half of what
-    the correction alone leaves: else the correction is the tachometer's own (a nominal
-    machine's offset, the selection's nuisance), and no load is fitted under it."""
+def _removes_half(view: FitView, target: np.ndarray, cost: float) -> bool:
+    """Whether a fit on view, leaving sse cost, removes half of what view alone leaves: a
+    positional fit that does is worth another start; a load under a tachometer correction
+    that does not leaves the correction as the tachometer's own (a nominal machine's offset,
+    the selection's nuisance), and no load is fitted under it."""
     return cost < 0.5 * float(np.sum((view.nominal - target) ** 2))
 
 
@@ -592,13 +593,13 @@ def fit_process_load(ev: FitView, target: np.ndarray) -> dict[str, float]:
         if cost_d < cost:
             q_d = _load_local(views[d], target, start, t_hi)
             c_d = sse(views[d], target, "process_load", q_d)
-            if c_d < cost and _load_matters(views[d], target, c_d):
+            if c_d < cost and _removes_half(views[d], target, c_d):
                 q, view, cost = q_d, views[d], c_d
     # the torque with the correction that suits it best: a load's torque shifts the cycle as
     # the tachometer does, so a window fitted under the wrong correction holds its torque back
     q2, v2 = _torque_with_shift(ev, target, q, view, t_hi)
     c2 = sse(v2, target, "process_load", q2)
-    if c2 < (1.0 - SHIFT_GAIN) * cost and _load_matters(v2, target, c2):
+    if c2 < (1.0 - SHIFT_GAIN) * cost and _removes_half(v2, target, c2):
         q, view = _load_local(v2, target, q2, t_hi), v2
     if view is not ev:
         q[OFFSET_KEY] = view.offset_deg
