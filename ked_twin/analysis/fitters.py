@@ -162,6 +162,32 @@ def _phase_pair(ev, target, make, probe: float, size_hi: float) -> tuple[float, 
 
 
 RIPPLE_PHASES = 6  # phases each order's linear size is tried at on the full model
+# where an order's response is far from linear (a ripple on a belt mode: at 282 rpm an order-3
+# ripple of 6 mrad swings the camshaft by tens of degrees, and a tenth of it already moves the
+# cycle by a fifth), its linear size means nothing: a grid of sizes and phases on the full model
+RIPPLE_NONLINEAR = 0.3
+RIPPLE_GRID = (12, 8)  # sizes (geometric, 2.5 % of the range up to all of it) x phases
+
+
+def _ripple_grid(ev: FitView, target: np.ndarray, order: int, amp_hi: float
+                 ) -> list[tuple[float, dict[str, float]]]:
+    """The grid, then a finer one (5 x 5, one step either side) round its best point: the
+    valley is narrow (at 350 rpm an order-1 ripple's best grid point, 20 % and 20 deg off the
+    truth, left 0.51 of the nominal error, and least squares from it stayed there)."""
+    n_a, n_ph = RIPPLE_GRID
+    lo = 0.025 * amp_hi
+    ratio = (amp_hi / lo) ** (1.0 / (n_a - 1))
+    d_ph = TWO_PI / n_ph
+
+    def costed(sizes, phases):
+        return [(sse(ev, target, "input_speed_ripple", p), p) for p in
+                ({"amplitude": float(a), "order": order, "phase": float(f % TWO_PI)}
+                 for a in sizes if a <= amp_hi for f in phases)]
+
+    out = costed(lo * ratio ** np.arange(n_a), np.arange(n_ph) * d_ph)
+    best = min(out, key=lambda f: f[0])[1]
+    return out + costed(best["amplitude"] * ratio ** np.linspace(-1, 1, 5),
+                        best["phase"] + np.linspace(-1, 1, 5) * d_ph)
 
 
 def fit_ripple(ev: FitView, target: np.ndarray) -> dict[str, float]:
@@ -178,6 +204,8 @@ def fit_ripple(ev: FitView, target: np.ndarray) -> dict[str, float]:
         for p in [{"amplitude": a, "order": order, "phase": float(f)} for f in
                   (ph, *np.arange(RIPPLE_PHASES) * TWO_PI / RIPPLE_PHASES)]:
             found.append((sse(ev, target, "input_speed_ripple", p), p))
+        if _nonlinear(ev, target, make, a, ph):
+            found += _ripple_grid(ev, target, order, amp_hi)
     found = [min((f for f in found if f[1]["order"] == o), key=lambda f: f[0])
              for o in range(o_lo, o_hi + 1)]
     found.sort(key=lambda f: f[0])
@@ -189,6 +217,19 @@ def fit_ripple(ev: FitView, target: np.ndarray) -> dict[str, float]:
         q["phase"] %= TWO_PI
         out.append(q)
     return min(out, key=lambda q: sse(ev, target, "input_speed_ripple", q))
+
+
+def _nonlinear(ev: FitView, target: np.ndarray, make: Callable[[float, float], Effect],
+               a: float, ph: float, probe: float = 3e-3) -> bool:
+    """Whether the model's response to make(a, ph) (a at least the probe) is off the linear
+    pair's by RIPPLE_NONLINEAR of its size and by a tenth of the residual: where it is, the
+    pair's size and phase say nothing. Three of its four solves are made already."""
+    a = max(a, probe)
+    lin = a * (math.cos(ph) * _linear(ev, lambda v: make(v, 0.0), probe)
+               + math.sin(ph) * _linear(ev, lambda v: make(v, math.pi / 2), probe))
+    off = float(np.linalg.norm(ev.predict(make(a, ph)) - ev.nominal - lin))
+    return (off > RIPPLE_NONLINEAR * float(np.linalg.norm(lin))
+            and off > 0.1 * float(np.linalg.norm(target - ev.nominal)))
 
 
 def fit_unbalance(ev: FitView, target: np.ndarray) -> dict[str, float]:

@@ -257,6 +257,7 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
         fits = _fit_all(exps, names, chosen, say, workers)
         if not chosen and "tacho_offset" in candidates:
             fits = _offset_refits(exps, fits, say, workers, floor2)
+            fits = _offset_undone(exps, fits, names, say, workers, floor2)
         rounds.append(fits)
         excess = cur**2 - floor2
         best = fits[0]
@@ -429,6 +430,28 @@ def _offset_refits(exps: list[Experiment], fits: list[Candidate], say: Callable[
     with ThreadPoolExecutor(max_workers=workers) as pool:
         redone = dict(zip((c.name for c in lead), pool.map(one, lead), strict=True))
     return sorted((redone.get(c.name, c) for c in fits), key=lambda c: c.select_nrmse)
+
+
+def _offset_undone(exps: list[Experiment], fits: list[Candidate], names: list[str],
+                   say: Callable[[str], None], workers: int, floor2: float) -> list[Candidate]:
+    """Where the tachometer offset found before any fit was applied and no candidate explains
+    the recording on it, every candidate is fitted again with it undone, and the better fit of
+    each is kept: an effect can shift the whole cycle as a late pulse does (a ripple on a belt
+    mode swings the camshaft: at 415.5 rpm an order-2 ripple looked like a tachometer 4.8 deg
+    late, and fitted there left 0.33 of 0.41; with the offset undone, 0.005)."""
+    degs = {round(math.degrees(e.ev.offset), 9) for e in exps}
+    if len(degs) != 1 or degs == {0.0} or fits[0].select_nrmse**2 < 1.5 * floor2:
+        return fits
+    deg = degs.pop()
+    undo = (Effect("tacho_offset", {"deg": -deg}),)
+    say(f"  no candidate explains the recording with the tachometer {deg:.2f} deg off: each "
+        "fitted again with that undone")
+    by = {c.name: c for c in fits}
+    for c in _fit_all(exps, [n for n in names if n not in fx.NUISANCE], undo, say, workers):
+        old = by[c.name]
+        if c.error is None and (old.error is not None or c.fit_nrmse < old.fit_nrmse):
+            by[c.name] = c
+    return sorted(by.values(), key=lambda c: c.select_nrmse)
 
 
 def _best_pair(exps, fits: list[Candidate], say, workers, floor2: float) -> Candidate | None:

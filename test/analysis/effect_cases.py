@@ -57,22 +57,15 @@ def repeating_speed(rng: np.random.Generator, lo: float = 120.0, hi: float = 420
 
 def observable(effect: Effect, rpm: float, min_nrmse: float = 0.03) -> bool:
     """Whether the plant (not the twin under test) shows the effect: its noise-free cycle with
-    the effect differs from its nominal one by min_nrmse. An effect a recording does not show
-    cannot be identified (close_loop then says none)."""
+    the effect repeats and differs from its nominal one by min_nrmse. An effect a recording does
+    not show cannot be identified (close_loop then says none); a ripple on a belt mode can
+    rattle the machine off any repeating cycle, and then no cycle is there to fit."""
     from ked_twin.plant.plant import steady_cycle
 
     a = steady_cycle(rpm, (), n=720).a_t
-    b = steady_cycle(rpm, (effect,), n=720).a_t
-    return float(np.sqrt(np.mean((a - b) ** 2)) / np.sqrt(np.mean(a**2))) >= min_nrmse
-
-
-def off_resonance(effect: Effect, rpm: float) -> bool:
-    """A speed ripple whose frequency sits within 15 % of the 6 or 14 Hz mode makes the machine
-    resonate; close_loop's ripple fit does not converge there (a known limitation)."""
-    if effect.name != "input_speed_ripple":
-        return True
-    f = effect.parameters["order"] * rpm / 60.0
-    return all(abs(f / fn - 1.0) > 0.15 for fn in (5.9, 14.1))
+    sc = steady_cycle(rpm, (effect,), n=720)
+    nrmse = float(np.sqrt(np.mean((a - sc.a_t) ** 2)) / np.sqrt(np.mean(a**2)))
+    return sc.converged and nrmse >= min_nrmse
 
 
 def draw_case(name: str, rng: np.random.Generator) -> tuple[Effect, float]:
@@ -80,7 +73,7 @@ def draw_case(name: str, rng: np.random.Generator) -> tuple[Effect, float]:
     while True:
         effect = draw(name, rng)
         rpm = repeating_speed(rng, *speed_range(name))
-        if off_resonance(effect, rpm) and observable(effect, rpm):
+        if observable(effect, rpm):
             return effect, rpm
 
 
@@ -127,7 +120,7 @@ def draw_pair(k: int, rng: np.random.Generator) -> tuple[tuple[Effect, Effect], 
     while True:
         ea, eb = draw(a, rng), draw(b, rng)
         rpm = repeating_speed(rng, lo, hi)
-        if off_resonance(ea, rpm) and off_resonance(eb, rpm) and _shows_both(ea, eb, rpm):
+        if _shows_both(ea, eb, rpm):
             return (ea, eb), rpm
 
 

@@ -176,6 +176,28 @@ def test_a_ripple_whose_linear_phase_is_wrong_is_found_by_its_phase_scan(tmp_pat
     assert r["error_after"]["nrmse"] < 0.015, r["error_after"]
 
 
+@pytest.mark.parametrize("rpm, order, amplitude, phase", [
+    (350.0, 1, 6e-3, 2.0),     # 5.8 Hz: the 5.9 Hz mode
+    (415.5, 2, 8.7e-3, 5.66),  # 13.9 Hz: the 14.1 Hz mode
+])
+def test_a_ripple_on_a_belt_mode_is_found(tmp_path, rpm, order, amplitude, phase):
+    """A ripple whose frequency sits on a belt mode swings the camshaft by tens of degrees: its
+    response is far from linear in its size. At 350 rpm the linear pair's size and phase left
+    0.51 of 0.99, and a vestigial unbalance was named beside the ripple in 378 s. At 415.5 rpm
+    the swing looks like the tachometer 4.8 deg late; fitted from there the ripple left 0.33,
+    and a process load with a flywheel change were named."""
+    ripple = {"name": "input_speed_ripple",
+              "parameters": {"amplitude": amplitude, "order": order, "phase": phase}}
+    rec = simulate(PlantConfig(rpm=rpm, cycles=10, seed=7, noise_rel=0.005), [ripple])
+    r = run(tmp_path, rec)
+    assert [e["name"] for e in r["effects"]] == ["input_speed_ripple"], r["effects"]
+    p = r["effects"][0]["parameters"]
+    assert p["order"] == order and abs(p["amplitude"] / amplitude - 1.0) < 0.05, p
+    assert abs(math.remainder(p["phase"] - phase, 2 * math.pi)) < math.radians(5.0), p
+    assert r["error_after"]["nrmse"] < 0.015, r["error_after"]
+    assert abs(r["tacho_offset_deg"]["value"]) < 0.3, r["tacho_offset_deg"]
+
+
 @pytest.mark.parametrize("deg", [1.0, 3.0, 10.0])
 def test_tachometer_offset_is_estimated_and_blames_nothing(tmp_path, deg):
     rec = simulate(PlantConfig(rpm=250.0, cycles=8, seed=20 + int(deg), noise_rel=0.003,
