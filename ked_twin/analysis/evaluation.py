@@ -300,6 +300,9 @@ class FitView(Protocol):
     @property
     def offset_deg(self) -> float: ...
 
+    @property
+    def rpms(self) -> tuple[float, ...]: ...
+
 
 class View:
     """An evaluator with effects already underneath: predict(e) is the model with base + e,
@@ -338,6 +341,11 @@ class View:
         """The tachometer correction (deg) base holds."""
         return math.degrees(_extra(self.base))
 
+    @property
+    def rpms(self) -> tuple[float, ...]:
+        """The camshaft speed (rpm) of each experiment seen."""
+        return (self.ev.rpm,)
+
     def shifted(self, deg: float) -> View:
         """This view with base's tachometer correction set to deg (no model run)."""
         return View(self.ev, self._with(Effect("tacho_offset", {"deg": float(deg)})), self.start,
@@ -375,6 +383,10 @@ class Stack:
     @property
     def offset_deg(self) -> float:
         return self.views[0].offset_deg
+
+    @property
+    def rpms(self) -> tuple[float, ...]:
+        return tuple(r for v in self.views for r in v.rpms)
 
     def shifted(self, deg: float) -> Stack:
         return Stack([v.shifted(deg) for v in self.views], self.scales, self.floor)

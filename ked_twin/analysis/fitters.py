@@ -20,6 +20,7 @@ import numpy as np
 from scipy.optimize import least_squares, minimize, minimize_scalar
 
 from ..model.effects import Effect, bounds
+from ..model.modal import natural_frequencies
 from .evaluation import FitView, View
 
 TWO_PI = 2.0 * math.pi
@@ -167,6 +168,10 @@ RIPPLE_PHASES = 6  # phases each order's linear size is tried at on the full mod
 # cycle by a fifth), its linear size means nothing: a grid of sizes and phases on the full model
 RIPPLE_NONLINEAR = 0.3
 RIPPLE_GRID = (12, 8)  # sizes (geometric, 2.5 % of the range up to all of it) x phases
+# ... for an order whose frequency is this near a mode of the machine at some speed seen: on
+# top of a play every order's response is far from linear (its impacts), and a grid for all
+# twelve took 155 s at 247 rpm
+RIPPLE_NEAR_MODE = 0.25
 
 
 def _ripple_grid(ev: FitView, target: np.ndarray, order: int, amp_hi: float
@@ -193,6 +198,7 @@ def _ripple_grid(ev: FitView, target: np.ndarray, order: int, amp_hi: float
 def fit_ripple(ev: FitView, target: np.ndarray) -> dict[str, float]:
     amp_hi = bounds("input_speed_ripple")["amplitude"][1]
     o_lo, o_hi = (round(v) for v in bounds("input_speed_ripple")["order"])
+    modes = natural_frequencies(ev.m, "low")[0]
     found = []
     for order in range(o_lo, o_hi + 1):
         def make(a, ph, order=order):
@@ -204,7 +210,9 @@ def fit_ripple(ev: FitView, target: np.ndarray) -> dict[str, float]:
         for p in [{"amplitude": a, "order": order, "phase": float(f)} for f in
                   (ph, *np.arange(RIPPLE_PHASES) * TWO_PI / RIPPLE_PHASES)]:
             found.append((sse(ev, target, "input_speed_ripple", p), p))
-        if _nonlinear(ev, target, make, a, ph):
+        near_mode = any(abs(order * rpm / 60.0 / f - 1.0) < RIPPLE_NEAR_MODE
+                        for f in modes for rpm in ev.rpms)
+        if near_mode and _nonlinear(ev, target, make, a, ph):
             found += _ripple_grid(ev, target, order, amp_hi)
     found = [min((f for f in found if f[1]["order"] == o), key=lambda f: f[0])
              for o in range(o_lo, o_hi + 1)]
