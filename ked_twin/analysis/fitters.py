@@ -544,6 +544,72 @@ def _other_basin(ev: FitView, target: np.ndarray, starts: list[tuple[float, dict
     return q2 if sse(ev, target, "process_load", q2) < cost else q
 
 
+LOAD_WIDE_DEG = 60.0  # a fit short of the floor has each edge scanned this far, every 5 deg
+
+
+def _wide_edges(ev: FitView, target: np.ndarray, q: dict[str, float], t_hi: float
+                ) -> dict[str, float]:
+    """Where the refined window is still worth another start, each edge scanned far on the
+    full model (the torque sized at each point on its own response), the best refined, kept
+    where better. The screen's superposed sectors miss a window that runs into the dwell,
+    where the rocker slows and the load stops acting linearly: at 382 rpm, 1.77 N m over
+    270-337 deg, no start lay near it and the best refined to 1.01 N m over 259-307 at
+    0.026 NRMSE; scanned, 1.76 N m from 269.7 deg, at the truth's 0.004."""
+    cost = sse(ev, target, "process_load", q)
+    if not _worth_another(ev, target, cost):
+        return q
+    local = ev.near(Effect("process_load", q))
+    r = target - local.nominal
+    best, best_c = dict(q), cost
+    for _ in range(2):
+        for edge in ("to_deg", "from_deg"):
+            for v in best[edge] + np.arange(-LOAD_WIDE_DEG, LOAD_WIDE_DEG + 0.1, 5.0):
+                p = {**best, edge: float(v)}
+                if not 5.0 <= (p["to_deg"] - p["from_deg"]) % 360.0 <= 180.0:
+                    continue
+                d = local.predict(Effect("process_load", p)) - local.nominal
+                dd = float(d @ d)
+                if dd <= 0.0:
+                    continue
+                p["torque"] = float(np.clip(p["torque"] * float(r @ d) / dd, 0.0, t_hi))
+                c = sse(local, target, "process_load", p)
+                if c < best_c:
+                    best, best_c = p, c
+    if best_c >= cost:
+        return q
+    q2 = _load_local(ev, target, best, t_hi)
+    return q2 if sse(ev, target, "process_load", q2) < cost else q
+
+
+def edge_spans(ev: FitView, target: np.ndarray, q: dict[str, float], rise: float
+               ) -> dict[str, float]:
+    """How far each edge of the load q can move, the torque resized at each point, before the
+    sse rises by the share `rise`: half the span, deg. An edge inside the dwell, where the
+    rocker hardly moves, changes nothing there (at 382 rpm the closing edge fitted at 310 deg,
+    the truth's at 337, at the same error) and the local covariance does not see it."""
+    local = ev.near(Effect("process_load", q))
+    r = target - local.nominal
+    limit = sse(local, target, "process_load", q) * (1.0 + rise)
+    t_hi = bounds("process_load")["torque"][1]
+    out = {}
+    for edge in ("from_deg", "to_deg"):
+        ok = [0.0]
+        for sign in (-1.0, 1.0):
+            for dv in np.arange(2.5, LOAD_WIDE_DEG + 0.1, 2.5):
+                p = {**q, edge: q[edge] + sign * float(dv)}
+                if not 2.0 <= (p["to_deg"] - p["from_deg"]) % 360.0 <= 180.0:
+                    break
+                d = local.predict(Effect("process_load", p)) - local.nominal
+                dd = float(d @ d)
+                if dd > 0.0:
+                    p["torque"] = float(np.clip(p["torque"] * float(r @ d) / dd, 0.0, t_hi))
+                if sse(local, target, "process_load", p) > limit:
+                    break
+                ok.append(sign * float(dv))
+        out[edge] = 0.5 * (max(ok) - min(ok))
+    return out
+
+
 def _load_local(ev: FitView, target: np.ndarray, best: dict[str, float], t_hi: float
                 ) -> dict[str, float]:
     """The best window moved a little: its edges scanned finely, then refined with the
@@ -632,6 +698,7 @@ def fit_process_load(ev: FitView, target: np.ndarray) -> dict[str, float]:
     windows = _windows(S, target - ev.nominal, t_hi, width)
     starts = _load_start(ev, target, windows)
     q = _other_basin(ev, target, starts, _load_local(ev, target, starts[0][1], t_hi), t_hi)
+    q = _wide_edges(ev, target, q, t_hi)
     view, cost = ev, sse(ev, target, "process_load", q)
     d0 = ev.offset_deg
     views = {float(d): ev.shifted(d0 + float(d)) for d in LOAD_OFFSETS_DEG if d != 0.0}

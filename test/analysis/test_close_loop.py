@@ -198,6 +198,24 @@ def test_a_ripple_on_a_belt_mode_is_found(tmp_path, rpm, order, amplitude, phase
     assert abs(r["tacho_offset_deg"]["value"]) < 0.3, r["tacho_offset_deg"]
 
 
+def test_a_load_running_into_the_dwell_is_sized_and_its_closing_edge_said_uncertain(tmp_path):
+    """At 382 rpm a 1.77 N m load over 270-337 deg closes in the dwell, where the rocker hardly
+    moves: no screened window lay near it, and the best refined to 1.01 N m over 259-307 deg
+    at 0.027 NRMSE, the closing edge reported to 1.5 deg. Now the torque and the opening edge
+    are found, and the closing edge's uncertainty spans where it could be."""
+    load = {"name": "process_load",
+            "parameters": {"torque": 1.766, "from_deg": 269.7, "to_deg": 337.2}}
+    r = run(tmp_path, simulate(PlantConfig(rpm=382.1, cycles=10, seed=11, noise_rel=0.003),
+                               [load]))
+    assert [e["name"] for e in r["effects"]] == ["process_load"], r["effects"]
+    e = r["effects"][0]
+    p, u = e["parameters"], e["uncertainty"]
+    assert abs(p["torque"] / 1.766 - 1.0) < 0.1 and abs(p["from_deg"] - 269.7) < 2.0, e
+    assert abs(p["to_deg"] - 337.2) < 2.0 * u["to_deg"] + 2.0, e
+    assert u["from_deg"] < 2.0, e  # the opening edge, on the rise, stays sharp
+    assert r["error_after"]["nrmse"] < 0.015, r["error_after"]
+
+
 @pytest.mark.parametrize("deg", [1.0, 3.0, 10.0])
 def test_tachometer_offset_is_estimated_and_blames_nothing(tmp_path, deg):
     rec = simulate(PlantConfig(rpm=250.0, cycles=8, seed=20 + int(deg), noise_rel=0.003,
