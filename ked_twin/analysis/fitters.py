@@ -547,6 +547,17 @@ def _other_basin(ev: FitView, target: np.ndarray, starts: list[tuple[float, dict
 LOAD_WIDE_DEG = 60.0  # a fit short of the floor has each edge scanned this far, every 5 deg
 
 
+def _sized(local: FitView, r: np.ndarray, p: dict[str, float], t_hi: float
+           ) -> dict[str, float]:
+    """The load p with its torque sized to the residual r on its own response (one solve: the
+    response taken as linear in the torque)."""
+    d = local.predict(Effect("process_load", p)) - local.nominal
+    dd = float(d @ d)
+    if dd <= 0.0:
+        return p
+    return {**p, "torque": float(np.clip(p["torque"] * float(r @ d) / dd, 0.0, t_hi))}
+
+
 def _wide_edges(ev: FitView, target: np.ndarray, q: dict[str, float], t_hi: float
                 ) -> dict[str, float]:
     """Where the refined window is still worth another start, each edge scanned far on the
@@ -567,11 +578,7 @@ def _wide_edges(ev: FitView, target: np.ndarray, q: dict[str, float], t_hi: floa
                 p = {**best, edge: float(v)}
                 if not 5.0 <= (p["to_deg"] - p["from_deg"]) % 360.0 <= 180.0:
                     continue
-                d = local.predict(Effect("process_load", p)) - local.nominal
-                dd = float(d @ d)
-                if dd <= 0.0:
-                    continue
-                p["torque"] = float(np.clip(p["torque"] * float(r @ d) / dd, 0.0, t_hi))
+                p = _sized(local, r, p, t_hi)
                 c = sse(local, target, "process_load", p)
                 if c < best_c:
                     best, best_c = p, c
@@ -599,11 +606,7 @@ def edge_spans(ev: FitView, target: np.ndarray, q: dict[str, float], rise: float
                 p = {**q, edge: q[edge] + sign * float(dv)}
                 if not 2.0 <= (p["to_deg"] - p["from_deg"]) % 360.0 <= 180.0:
                     break
-                d = local.predict(Effect("process_load", p)) - local.nominal
-                dd = float(d @ d)
-                if dd > 0.0:
-                    p["torque"] = float(np.clip(p["torque"] * float(r @ d) / dd, 0.0, t_hi))
-                if sse(local, target, "process_load", p) > limit:
+                if sse(local, target, "process_load", _sized(local, r, p, t_hi)) > limit:
                     break
                 ok.append(sign * float(dv))
         out[edge] = 0.5 * (max(ok) - min(ok))
