@@ -200,6 +200,7 @@ def fit_ripple(ev: FitView, target: np.ndarray) -> dict[str, float]:
     o_lo, o_hi = (round(v) for v in bounds("input_speed_ripple")["order"])
     modes = natural_frequencies(ev.m, "low")[0]
     found = []
+    resonant: list[int] = []  # orders near a mode, far from linear
     for order in range(o_lo, o_hi + 1):
         def make(a, ph, order=order):
             return Effect("input_speed_ripple", {"amplitude": a, "order": order, "phase": ph})
@@ -213,9 +214,16 @@ def fit_ripple(ev: FitView, target: np.ndarray) -> dict[str, float]:
         near_mode = any(abs(order * rpm / 60.0 / f - 1.0) < RIPPLE_NEAR_MODE
                         for f in modes for rpm in ev.rpms)
         if near_mode and _nonlinear(ev, target, make, a, ph):
-            found += _ripple_grid(ev, target, order, amp_hi)
+            resonant.append(order)
     found = [min((f for f in found if f[1]["order"] == o), key=lambda f: f[0])
              for o in range(o_lo, o_hi + 1)]
+    # the grid for the one its phase scan ranks first: at 124.7 rpm four orders sit near a mode,
+    # and with a grid each the ripple's fit took 63 s of a load's 66 s analysis
+    if resonant:
+        order = min(resonant, key=lambda o: found[o - o_lo][0])
+        found[order - o_lo] = min([found[order - o_lo],
+                                   *_ripple_grid(ev, target, order, amp_hi)],
+                                  key=lambda f: f[0])
     found.sort(key=lambda f: f[0])
     out = []
     for _, p in found[:3]:
