@@ -767,6 +767,10 @@ SCREENS: dict[str, Callable] = {
     "sensor_gravity": lambda ev, t: fit_gravity(ev, t),
 }
 
+# an effect's parameters whose cost can stay flat far beyond the covariance's reach: half the
+# span each moves over before the sse rises by a share (an edge in the dwell)
+SPANS: dict[str, Callable] = {"process_load": edge_spans}
+
 FITTERS: dict[str, Callable] = {
     "tacho_offset": fit_offset,
     "cam_backlash": lambda ev, t: fit_scalar(ev, t, "cam_backlash"),

@@ -31,7 +31,7 @@ import numpy as np
 from ..model import effects as fx
 from ..model.effects import Effect, Effects
 from .evaluation import Evaluator, Stack, View, runs_here
-from .fitters import FITTERS, OFFSET_KEY, SCREENS, edge_spans, normalized_lsq, polish
+from .fitters import FITTERS, OFFSET_KEY, SCREENS, SPANS, normalized_lsq, polish
 from .offset import correlation_length
 
 MODEL_FLOOR = 0.015    # NRMSE of the nominal twin against an independent nominal machine
@@ -747,8 +747,9 @@ def sensitivity(exps: list[Experiment], effects: Effects) -> np.ndarray:
     return np.column_stack(cols)
 
 
-# an sse rise a load's edge must cause to count as resolved: below it is the shooting's own
-# jitter (at 382 rpm +-7 % between points 2.5 deg apart along a closing edge in the dwell)
+# an sse rise a parameter of fitters.SPANS (a load's edge) must cause to count as resolved:
+# below it is the shooting's own jitter (at 382 rpm +-7 % between points 2.5 deg apart along
+# a closing edge in the dwell)
 EDGE_RISE = 0.1
 
 
@@ -783,9 +784,10 @@ def uncertainties(exps: list[Experiment], effects: Effects) -> list[dict[str, fl
             else:
                 d[p.name] = float(u[i])
                 i += 1
-        if e.name == "process_load":  # an edge in the dwell: flat far beyond the covariance's
+        span = SPANS.get(e.name)
+        if span is not None:
             ev, target = _fit_view(exps, tuple(x for x in effects if x is not e))
-            spans = edge_spans(ev, target, e.parameters, max(L / res.size, EDGE_RISE))
+            spans = span(ev, target, e.parameters, max(L / res.size, EDGE_RISE))
             d.update({k: max(v, d[k]) for k, v in spans.items()})
         out.append(d)
     return out
