@@ -13,7 +13,9 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from contextvars import ContextVar
 from functools import partial
 
 import numpy as np
@@ -24,6 +26,31 @@ from ..model.modal import natural_frequencies
 from .evaluation import FitView, View
 
 TWO_PI = 2.0 * math.pi
+
+# a round's race (selection._fit_all): each fitter runs first without its dear stages (another
+# start, a grid), noting each it skipped; the round runs those only where they can still matter
+_SKIPPED: ContextVar[list[str] | None] = ContextVar("skipped", default=None)
+
+
+def dear(stage: str) -> bool:
+    """Whether a fitter may run its dear stage `stage` now: always, except inside first_pass(),
+    which notes the stage as skipped instead."""
+    skipped = _SKIPPED.get()
+    if skipped is None:
+        return True
+    skipped.append(stage)
+    return False
+
+
+@contextmanager
+def first_pass() -> Iterator[list[str]]:
+    """Within (in this thread): fitters skip their dear stages; yields the stages skipped."""
+    skipped: list[str] = []
+    token = _SKIPPED.set(skipped)
+    try:
+        yield skipped
+    finally:
+        _SKIPPED.reset(token)
 
 
 def sse(ev: FitView, target: np.ndarray, name: str, params: dict[str, float]) -> float:
@@ -163,6 +190,7 @@ def _phase_pair(ev, target, make, probe: float, size_hi: float) -> tuple[float, 
 
 
 RIPPLE_PHASES = 6  # phases each order's linear size is tried at on the full model
+RIPPLE_FIRST = 4   # a race's first pass scans the phase of the orders its linear pair ranks first
 # where an order's response is far from linear (a ripple on a belt mode: at 282 rpm an order-3
 # ripple of 6 mrad swings the camshaft by tens of degrees, and a tenth of it already moves the
 # cycle by a fifth), its linear size means nothing: a grid of sizes and phases on the full model
@@ -196,37 +224,46 @@ def _ripple_grid(ev: FitView, target: np.ndarray, order: int, amp_hi: float
 
 
 def fit_ripple(ev: FitView, target: np.ndarray) -> dict[str, float]:
+    """A speed ripple: every order's linear pair (size and phase), its phase scanned on the
+    full model; a grid where the response is far from linear (a ripple on a belt mode); the
+    best three refined. A race's first pass scans the pair's best RIPPLE_FIRST orders and
+    refines the best one."""
     amp_hi = bounds("input_speed_ripple")["amplitude"][1]
     o_lo, o_hi = (round(v) for v in bounds("input_speed_ripple")["order"])
     modes = natural_frequencies(ev.m, "low")[0]
-    found = []
+
+    def make(a, ph, order):
+        return Effect("input_speed_ripple", {"amplitude": a, "order": order, "phase": ph})
+
+    pairs = {o: _phase_pair(ev, target, partial(make, order=o), 3e-3, amp_hi)
+             for o in range(o_lo, o_hi + 1)}
+    ranked = sorted(pairs, key=lambda o: pairs[o][2])
+    if not dear("every order's phase scan"):
+        ranked = ranked[:RIPPLE_FIRST]
+    found: dict[int, tuple[float, dict[str, float]]] = {}
     resonant: list[int] = []  # orders near a mode, far from linear
-    for order in range(o_lo, o_hi + 1):
-        def make(a, ph, order=order):
-            return Effect("input_speed_ripple", {"amplitude": a, "order": order, "phase": ph})
-        a, ph, _ = _phase_pair(ev, target, make, 3e-3, amp_hi)
+    for order in ranked:
+        a, ph, _ = pairs[order]
         # the phase on the full model: the linear pair's is not where the belts' backlash
         # engages (at 330 rpm an order-2 ripple's pair put it 210 deg off, order 2 ranked
         # last of twelve, and order 10 was fitted; its own phase scan ranks it first)
-        for p in [{"amplitude": a, "order": order, "phase": float(f)} for f in
-                  (ph, *np.arange(RIPPLE_PHASES) * TWO_PI / RIPPLE_PHASES)]:
-            found.append((sse(ev, target, "input_speed_ripple", p), p))
+        found[order] = min(((sse(ev, target, "input_speed_ripple", p), p) for p in
+                            [{"amplitude": a, "order": order, "phase": float(f)} for f in
+                             (ph, *np.arange(RIPPLE_PHASES) * TWO_PI / RIPPLE_PHASES)]),
+                           key=lambda f: f[0])
         near_mode = any(abs(order * rpm / 60.0 / f - 1.0) < RIPPLE_NEAR_MODE
                         for f in modes for rpm in ev.rpms)
-        if near_mode and _nonlinear(ev, target, make, a, ph):
+        if near_mode and _nonlinear(ev, target, partial(make, order=order), a, ph):
             resonant.append(order)
-    found = [min((f for f in found if f[1]["order"] == o), key=lambda f: f[0])
-             for o in range(o_lo, o_hi + 1)]
     # the grid for the one its phase scan ranks first: at 124.7 rpm four orders sit near a mode,
     # and with a grid each the ripple's fit took 63 s of a load's 66 s analysis
-    if resonant:
-        order = min(resonant, key=lambda o: found[o - o_lo][0])
-        found[order - o_lo] = min([found[order - o_lo],
-                                   *_ripple_grid(ev, target, order, amp_hi)],
-                                  key=lambda f: f[0])
-    found.sort(key=lambda f: f[0])
+    if resonant and dear("ripple grid"):
+        order = min(resonant, key=lambda o: found[o][0])
+        found[order] = min([found[order], *_ripple_grid(ev, target, order, amp_hi)],
+                           key=lambda f: f[0])
+    best = sorted(found.values(), key=lambda f: f[0])
     out = []
-    for _, p in found[:3]:
+    for _, p in best[:3 if dear("the runners-up's refinement") else 1]:
         q = refine(ev, target, "input_speed_ripple", ["amplitude", "phase"],
                    [p["amplitude"], p["phase"]], [0.0, p["phase"] - math.pi],
                    [amp_hi, p["phase"] + math.pi], {"order": p["order"]}, max_nfev=25)
@@ -270,7 +307,8 @@ def fit_unbalance(ev: FitView, target: np.ndarray) -> dict[str, float]:
     q = from_(t, ph)
     moved = (abs(q["torque"] - t) > NONLINEAR_MOVE * max(t, 1e-9)
              or abs(math.remainder(q["phase"] - ph, TWO_PI)) > math.radians(20.0))
-    if moved and cost(q) < 0.5 * float(np.sum((target - ev.nominal) ** 2)):
+    if (moved and cost(q) < 0.5 * float(np.sum((target - ev.nominal) ** 2))
+            and dear("unbalance restarts")):
         # a plain unbalance is only nonlinear (every start lands on one optimum): done once
         # two starts in a row come back to the best without bettering it
         same = 0
@@ -309,12 +347,13 @@ def fit_gravity(ev: FitView, target: np.ndarray) -> dict[str, float]:
 ANOTHER_START_FLOOR = 1.5  # a refined fit left above this x the floor tries another start
 
 
-def _worth_another(ev: FitView, target: np.ndarray, cost: float) -> bool:
+def _worth_another(ev: FitView, target: np.ndarray, cost: float, stage: str) -> bool:
     """Whether a positional fit refined from its best start, leaving sse cost, is worth
-    refining from another: it matters (removes half of the residual) and is still above
-    ANOTHER_START_FLOOR x the floor, where the truth would reach the floor."""
+    refining from another (its dear stage `stage`): it matters (removes half of the residual)
+    and is still above ANOTHER_START_FLOOR x the floor, where the truth would reach the floor."""
     return (_removes_half(ev, target, cost)
-            and cost > (ANOTHER_START_FLOOR * ev.floor) ** 2 * float(target @ target))
+            and cost > (ANOTHER_START_FLOOR * ev.floor) ** 2 * float(target @ target)
+            and dear(stage))
 
 
 def _ddt2(x: np.ndarray, view: View) -> np.ndarray:
@@ -385,7 +424,7 @@ def fit_profile(ev: FitView, target: np.ndarray) -> dict[str, float]:
     costs = [sse(ev, target, "cam_profile_error", q) for q in top]
     best = top[int(np.argmin(costs))]
     q = _refine_profile(ev, target, best)
-    if _worth_another(ev, target, sse(ev, target, "cam_profile_error", q)):
+    if _worth_another(ev, target, sse(ev, target, "cam_profile_error", q), "the other sign"):
         # the best start of the other sign, refined too: a dent just after a bump's place
         # mimics the bump (a 0.9 mrad bump at 296 deg was refined as a dent at 305 deg)
         other = [(c, t) for c, t in zip(costs, top, strict=True)
@@ -540,7 +579,7 @@ def _other_basin(ev: FitView, target: np.ndarray, starts: list[tuple[float, dict
     102-130 deg, was refined to 93-130 at 0.029 NRMSE and the next, 102-140, reaches the
     truth's 0.005."""
     cost = sse(ev, target, "process_load", q)
-    if not _worth_another(ev, target, cost):
+    if not _worth_another(ev, target, cost, "load's other start"):
         return q
     first = starts[0][1]
     other = next((p for _, p in starts[1:] if max(
@@ -575,7 +614,7 @@ def _wide_edges(ev: FitView, target: np.ndarray, q: dict[str, float], t_hi: floa
     270-337 deg, no start lay near it and the best refined to 1.01 N m over 259-307 at
     0.026 NRMSE; scanned, 1.76 N m from 269.7 deg, at the truth's 0.004."""
     cost = sse(ev, target, "process_load", q)
-    if not _worth_another(ev, target, cost):
+    if not _worth_another(ev, target, cost, "load's wide edge scan"):
         return q
     local = ev.near(Effect("process_load", q))
     r = target - local.nominal

@@ -31,7 +31,7 @@ import numpy as np
 from ..model import effects as fx
 from ..model.effects import Effect, Effects
 from .evaluation import Evaluator, Stack, View, runs_here
-from .fitters import FITTERS, OFFSET_KEY, SCREENS, SPANS, normalized_lsq, polish
+from .fitters import FITTERS, OFFSET_KEY, SCREENS, SPANS, first_pass, normalized_lsq, polish
 from .offset import correlation_length
 
 MODEL_FLOOR = 0.015    # NRMSE of the nominal twin against an independent nominal machine
@@ -47,6 +47,12 @@ WELL_SHARE = 0.9       # a first effect that removes less is tried with every se
 OWN_REPEAT_MAX = 0.01  # the twin's own cycle-to-cycle change joins the floor, up to this
 STEP_FLOOR_MAX = 0.05  # a play's impacts move the twin 1-4 % at twice its steps; more is the
                        # finer twin on another steady response (0.48 at 200 rpm on one machine)
+# a round's race: a candidate's dear stages (fitters.dear) are skipped where another candidate
+# already leaves no more than the selection's stop (RACE_FLOOR x the floor's mean square) and
+# its own first pass leaves RACE_BEHIND x that one's: it can no longer tie (at 124.7 rpm a
+# ripple's grid, 0.25 NRMSE behind a load at 0.028, took 23 s of the round's 38)
+RACE_FLOOR = 1.5
+RACE_BEHIND = 10.0
 
 
 @dataclass
@@ -138,6 +144,7 @@ class Candidate:
     seconds: float = 0.0
     evals: int = 0
     error: str | None = None   # the fitter raised: reported, never chosen
+    skipped: list[str] = field(default_factory=list)  # dear stages left out (the race)
 
     @property
     def effect(self) -> Effect:
@@ -165,20 +172,27 @@ def _fit_view(exps: list[Experiment], base: Effects):
     return ev, np.concatenate([e.fit_mean / (e.scale / s0) for e in exps])
 
 
-def fit_candidate(exps: list[Experiment], name: str, base: Effects) -> Candidate:
-    """Fit one effect on top of base on the fit cycles of every experiment."""
+def fit_candidate(exps: list[Experiment], name: str, base: Effects, cheap: bool = False
+                  ) -> Candidate:
+    """Fit one effect on top of base on the fit cycles of every experiment (cheap: without
+    the fitter's dear stages, noted in the candidate's `skipped`)."""
     t0 = time.perf_counter()
     ev, target = _fit_view(exps, base)
     e0 = runs_here()
+    skipped: list[str] = []
     try:
-        params = FITTERS[name](ev, target)
+        if cheap:
+            with first_pass() as skipped:
+                params = FITTERS[name](ev, target)
+        else:
+            params = FITTERS[name](ev, target)
     except Exception as err:  # one candidate that cannot be fitted must not end the analysis
         return Candidate(name, {}, base, seconds=time.perf_counter() - t0,
                          error=f"{type(err).__name__}: {err}")
     if OFFSET_KEY in params:  # the fitter estimated the tachometer's correction with its effect
         off = Effect("tacho_offset", {"deg": params.pop(OFFSET_KEY)})
         base = (off, *(e for e in base if e.name != off.name))
-    c = Candidate(name, params, base)
+    c = Candidate(name, params, base, skipped=list(dict.fromkeys(skipped)))
     c.fit_nrmse = _fit_err(exps, c.model)
     c.select_nrmse = pooled(exps, "select", c.model, weighted=True)[0]
     c.seconds, c.evals = time.perf_counter() - t0, runs_here() - e0
@@ -203,16 +217,40 @@ DEAREST_FIRST = ("process_load", "rocker_unbalance", "input_speed_ripple", "cam_
                  "belt_stiffness_loss")
 
 
-def _fit_all(exps, names, base, say, workers) -> list[Candidate]:
+def _fit_all(exps, names, base, say, workers, floor2: float | None = None) -> list[Candidate]:
+    """Every candidate fitted on top of base, best first. With floor2, a race: all first
+    without their dear stages, then again in full those that can still matter (_in_race);
+    the others keep their first pass, its skipped stages noted."""
     rank = {n: i for i, n in enumerate(DEAREST_FIRST)}
     names = sorted(names, key=lambda n: rank.get(n, len(rank)))
     with ThreadPoolExecutor(max_workers=workers) as pool:
-        out = list(pool.map(lambda n: fit_candidate(exps, n, base), names))
+        out = list(pool.map(lambda n: fit_candidate(exps, n, base, floor2 is not None), names))
+        if floor2 is not None:
+            again = [c for c in out if c.skipped and _in_race(c, out, floor2)]
+            full = pool.map(lambda c: fit_candidate(exps, c.name, base), again)
+            redone = {c.name: _after(c, f) for c, f in zip(again, full, strict=True)}
+            out = [redone.get(c.name, c) for c in out]
     for c in out:
         say(f"  {'+'.join(e.name for e in c.base) + ' + ' if c.base else ''}{c.name:20s} "
             f"select nrmse {c.select_nrmse:.4f}  ({c.seconds:.2f} s, {c.evals} model runs) "
-            f"{_fmt(c.parameters)}")
+            f"{_fmt(c.parameters)}"
+            + (f"  [far behind: no {', '.join(c.skipped)}]" if c.skipped else ""))
     return sorted(out, key=lambda c: c.select_nrmse)
+
+
+def _in_race(c: Candidate, out: list[Candidate], floor2: float) -> bool:
+    """Whether c's dear stages can still matter: unless another candidate's first pass is
+    already at the selection's stop and c's leaves RACE_BEHIND x its mean square."""
+    best = min((o.select_nrmse for o in out if o.error is None), default=math.inf)
+    return not (best**2 < RACE_FLOOR * floor2 and c.select_nrmse**2 > RACE_BEHIND * best**2)
+
+
+def _after(first: Candidate, full: Candidate) -> Candidate:
+    """The full fit, with the first pass's seconds and model runs added (its solves are reused
+    from the evaluator's cache)."""
+    full.seconds += first.seconds
+    full.evals += first.evals
+    return full
 
 
 def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
@@ -254,7 +292,7 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
         names = [n for n in candidates if n not in {e.name for e in chosen}]
         if not names:
             break
-        fits = _fit_all(exps, names, chosen, say, workers)
+        fits = _fit_all(exps, names, chosen, say, workers, floor2)
         if not chosen and "tacho_offset" in candidates:
             fits = _offset_refits(exps, fits, say, workers, floor2)
             fits = _offset_undone(exps, fits, names, say, workers, floor2)
@@ -447,7 +485,8 @@ def _offset_undone(exps: list[Experiment], fits: list[Candidate], names: list[st
     say(f"  no candidate explains the recording with the tachometer {deg:.2f} deg off: each "
         "fitted again with that undone")
     by = {c.name: c for c in fits}
-    for c in _fit_all(exps, [n for n in names if n not in fx.NUISANCE], undo, say, workers):
+    for c in _fit_all(exps, [n for n in names if n not in fx.NUISANCE], undo, say, workers,
+                      floor2):
         old = by[c.name]
         if c.error is None and (old.error is not None or c.fit_nrmse < old.fit_nrmse):
             by[c.name] = c
@@ -463,7 +502,8 @@ def _best_pair(exps, fits: list[Candidate], say, workers, floor2: float) -> Cand
     for k, first in enumerate(fits[:2]):
         others = [c.name for c in (fits if k == 0 else fits[:5]) if c.name != first.name
                   and c.name not in fx.NUISANCE]
-        pairs += _fit_all(exps, others, first.model, say, workers)[:None if k == 0 else 1]
+        pairs += _fit_all(exps, others, first.model, say, workers, floor2)[:None if k == 0
+                                                                            else 1]
     return _scan_pairs(exps, pairs, say, workers, floor2)
 
 

@@ -206,3 +206,31 @@ def test_prune_drops_an_effect_the_others_took_over_and_keeps_a_real_pair():
     for e in exps:
         e.ev.set_offset(0.0)
     assert prune(exps, pair, floor2_of(exps)) == pair
+
+
+def test_the_race_skips_the_dear_stages_of_a_candidate_far_behind_one_at_the_floor():
+    """A round's race (selection._fit_all with the floor): a clear load reaches the floor on
+    its first pass, so the ripple far behind it is left with its first pass (fewer model runs
+    than its full fit, the stages it skipped named); where no candidate is at the floor, the
+    ripple gets its full fit, the same as fitted alone."""
+    from ked_twin.analysis.selection import _fit_all, fit_candidate, floor2_of
+
+    load = {"torque": 1.2, "from_deg": 230.0, "to_deg": 270.0}
+    rec = simulate(PlantConfig(rpm=250.0, cycles=6, seed=3, noise_rel=0.003),
+                   [{"name": "process_load", "parameters": load}])
+    exps = _experiments(rec)
+    floor2 = floor2_of(exps)
+    full = fit_candidate(_experiments(rec), "input_speed_ripple", ())  # its own solves
+    raced = {c.name: c for c in _fit_all(exps, ["process_load", "input_speed_ripple"], (),
+                                         lambda _s: None, 2, floor2)}
+    assert raced["process_load"].select_nrmse**2 < 1.5 * floor2, raced["process_load"]
+    assert not raced["process_load"].skipped
+    rip = raced["input_speed_ripple"]
+    assert "every order's phase scan" in rip.skipped, rip
+    assert rip.evals < full.evals, (rip.evals, full.evals)
+    assert rip.select_nrmse >= full.select_nrmse - 1e-9
+
+    alone = {c.name: c for c in _fit_all(exps, ["input_speed_ripple", "belt_stiffness_loss"],
+                                         (), lambda _s: None, 2, floor2)}
+    assert alone["input_speed_ripple"].parameters == full.parameters
+    assert not alone["input_speed_ripple"].skipped
