@@ -345,6 +345,15 @@ def fit_gravity(ev: FitView, target: np.ndarray) -> dict[str, float]:
 
 
 ANOTHER_START_FLOOR = 1.5  # a refined fit left above this x the floor tries another start
+HOPELESS = 0.8  # a positional fit whose best start leaves this share of the residual's sse
+#                 has its refinement as a dear stage (a load at 251.3 rpm beside the unbalance
+#                 that explains the recording: 274 model runs, 4.1 s of the round's 10)
+
+
+def _hopeless(ev: FitView, target: np.ndarray, cost: float, stage: str) -> bool:
+    """Whether a positional fit's best start, leaving sse cost, removes less than a fifth of
+    the residual and its refinement (its dear stage `stage`) is to be skipped now."""
+    return cost > HOPELESS * float(np.sum((target - ev.nominal) ** 2)) and not dear(stage)
 
 
 def _worth_another(ev: FitView, target: np.ndarray, cost: float, stage: str) -> bool:
@@ -423,6 +432,8 @@ def fit_profile(ev: FitView, target: np.ndarray) -> dict[str, float]:
             break
     costs = [sse(ev, target, "cam_profile_error", q) for q in top]
     best = top[int(np.argmin(costs))]
+    if _hopeless(ev, target, min(costs), "the bump's refinement"):
+        return best
     q = _refine_profile(ev, target, best)
     if _worth_another(ev, target, sse(ev, target, "cam_profile_error", q), "the other sign"):
         # the best start of the other sign, refined too: a dent just after a bump's place
@@ -747,6 +758,8 @@ def fit_process_load(ev: FitView, target: np.ndarray) -> dict[str, float]:
     S = np.array([_linear(ev, sector(float(a)), T0) for a in range(0, 360, width)])
     windows = _windows(S, target - ev.nominal, t_hi, width)
     starts = _load_start(ev, target, windows)
+    if _hopeless(ev, target, starts[0][0], "the window's refinement"):
+        return starts[0][1]
     q = _other_basin(ev, target, starts, _load_local(ev, target, starts[0][1], t_hi), t_hi)
     q = _wide_edges(ev, target, q, t_hi)
     view, cost = ev, sse(ev, target, "process_load", q)

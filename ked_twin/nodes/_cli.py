@@ -271,15 +271,18 @@ def _node_key_matches(key: str, fqn: str) -> bool:
     return re.fullmatch(rx, fqn) is not None
 
 
+QOS_OVERRIDES = "qos_overrides."  # rclpy's prefix of the QoS override parameters (not ours)
+
+
 def warn_unknown_parameters(node: Node, argv: list[str]) -> None:
     """One warning for values given to this node that it does not have (`-p warn_nmrse:=..`,
     a misspelled name in a params file: silently unused otherwise), and one for a params file
     with no section for this node (a wrong node key)."""
     import yaml
 
-    known = sorted(n for n in node._parameters if not n.startswith("qos_overrides."))
+    known = sorted(n for n in node._parameters if not n.startswith(QOS_OVERRIDES))
     unknown = sorted(n for n in node._parameter_overrides
-                     if n not in node._parameters and not n.startswith("qos_overrides."))
+                     if n not in node._parameters and not n.startswith(QOS_OVERRIDES))
     log = node.get_logger()
     if unknown:
         log.warning(f"unknown parameter(s) {', '.join(unknown)} ignored; "

@@ -234,3 +234,22 @@ def test_the_race_skips_the_dear_stages_of_a_candidate_far_behind_one_at_the_flo
                                          (), lambda _s: None, 2, floor2)}
     assert alone["input_speed_ripple"].parameters == full.parameters
     assert not alone["input_speed_ripple"].skipped
+
+
+def test_a_hopeless_window_is_not_refined_beside_an_unbalance_at_the_floor():
+    """A load whose best start removes less than a fifth of the residual (an unbalance
+    recording) leaves its window's refinement to a full pass, which the race skips: the
+    unbalance is at the floor. Fitted alone, the same load is refined (more model runs, a
+    smaller error)."""
+    from ked_twin.analysis.selection import _fit_all, fit_candidate, floor2_of
+
+    rec = simulate(PlantConfig(rpm=251.3, cycles=6, seed=4, noise_rel=0.003),
+                   [{"name": "rocker_unbalance", "parameters": {"torque": 0.9, "phase": 2.1}}])
+    exps = _experiments(rec)
+    raced = {c.name: c for c in _fit_all(exps, ["process_load", "rocker_unbalance"], (),
+                                         lambda _s: None, 2, floor2_of(exps))}
+    load = raced["process_load"]
+    assert load.skipped == ["the window's refinement"], load
+    full = fit_candidate(_experiments(rec), "process_load", ())
+    assert not full.skipped
+    assert load.evals < full.evals and full.fit_nrmse < load.fit_nrmse, (load, full)
