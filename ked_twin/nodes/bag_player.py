@@ -6,8 +6,9 @@ The recorded CDR bytes are published as they are (no deserialize round trip). Op
 left out otherwise: they would speak for the live nodes). A topic whose type is not installed here
 (a vendor's) is skipped with a note; every channel of a topic is played, by one publisher.
 A publishing thread keeps the timing; the executor only serves ROS. Publishers are reliable
-(10000 samples kept): at the end the player waits up to 2 s for reliable readers to acknowledge
-(as `ros2 bag play --wait-for-all-acked` does), best-effort readers take what arrives.
+(10000 samples kept, fewer of large messages: history_depth): at the end the player waits up
+to 2 s for reliable readers to acknowledge (as `ros2 bag play --wait-for-all-acked` does),
+best-effort readers take what arrives.
 """
 
 from __future__ import annotations
@@ -83,6 +84,28 @@ def message_class(msgtype: str) -> type:
         raise BagError(f"message type {msgtype!r} is not available here") from None
 
 
+MAX_DEPTH = 10000       # samples a publisher keeps for a reliable reader's late acks ...
+KEEP_BYTES = 64 << 20   # ... holding no more than this, whatever its messages' size
+
+
+def history_depth(size: int) -> int:
+    """Samples kept by the publisher of a topic whose messages are `size` bytes: 0.5 s of a 20
+    kHz stream (MAX_DEPTH), fewer where they are large (10000 1 MB images would hold 10 GB),
+    at least 10."""
+    return int(min(MAX_DEPTH, max(10, KEEP_BYTES // max(size, 1))))
+
+
+def message_sizes(reader: Reader, conns: list[Connection]) -> dict[str, int]:
+    """The size (bytes) of each topic's first message, its largest over its channels."""
+    out: dict[str, int] = {}
+    for c in conns:
+        if c.msgcount:  # an empty channel would have the whole bag read for nothing
+            for _, _, raw in reader.messages(connections=[c]):
+                out[c.topic] = max(out.get(c.topic, 0), len(raw))
+                break
+    return out
+
+
 def open_bag(path: Path, topics: list[str] | None,
              system: bool = True) -> tuple[Reader, list[Connection]]:
     """(reader, connections to play) of a rosbag2 directory; BagError if unusable.
@@ -133,13 +156,12 @@ class PlayerNode(Node):
                            f"({length:.3f} s long): nothing would be played")
         left_out = sorted({c.topic for c in reader.connections} - {c.topic for c in conns}
                           & SYSTEM_TOPICS)
+        sizes = message_sizes(reader, conns)
         reader.close()
         if left_out:
             self.get_logger().info(
                 f"left out {', '.join(left_out)}: recorded from other nodes, they would speak "
                 f"for the live ones (--include-system-topics plays them)")
-        # reliable, with 0.5 s of a 20 kHz stream kept for a reliable reader's late acks
-        qos = QoSProfile(depth=10000)
         # one publisher a topic, whatever number of channels (connections) the bag has on it:
         # every channel is played (`mcap merge` gives two), as one source
         by_topic: dict[tuple[str, str], object] = {}
@@ -149,8 +171,9 @@ class PlayerNode(Node):
             out = relative(self.remap.get(c.topic, c.topic))
             try:
                 if (out, c.msgtype) not in by_topic:
-                    by_topic[out, c.msgtype] = self.create_publisher(
-                        message_class(c.msgtype), out, qos)
+                    by_topic[out, c.msgtype] = self.create_publisher(  # reliable
+                        message_class(c.msgtype), out,
+                        QoSProfile(depth=history_depth(sizes.get(c.topic, 0))))
             except BagError:
                 skipped[c.topic] = c.msgtype
                 continue

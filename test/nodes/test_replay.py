@@ -179,3 +179,34 @@ def test_comparator_restarted_mid_stream_resyncs(tmp_path):
     for g in list(second.results):
         e = expected[round(g.t_start, 6)]  # every cycle starts at a recorded pulse
         assert g.nrmse == pytest.approx(e.nrmse, rel=1e-9)
+
+
+def test_a_topic_of_large_messages_keeps_fewer_of_them(tmp_path):
+    """The player's publishers keep 10000 samples for late reliable readers, but of 1 MB
+    images that would hold 10 GB: a topic's depth is sized from its messages (64 MiB in
+    all), the sensors' stays 10000."""
+    from rosbags.typesys import Stores, get_typestore
+    from rosbags.typesys.stores.ros2_jazzy import builtin_interfaces__msg__Time as Time
+    from rosbags.typesys.stores.ros2_jazzy import sensor_msgs__msg__Image as Image
+    from rosbags.typesys.stores.ros2_jazzy import std_msgs__msg__Header as Header
+
+    from ked_twin.nodes.bag_player import PlayerNode
+
+    from ..analysis.bad_bags import write_field
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    img = Image(header=Header(stamp=Time(sec=0, nanosec=0), frame_id="cam"), height=1000,
+                width=1000, encoding="mono8", is_bigendian=0, step=1000,
+                data=np.zeros(1_000_000, dtype=np.uint8))
+    raw = bytes(ts.serialize_cdr(img, "sensor_msgs/msg/Image"))
+    rec = simulate(PlantConfig(rpm=243.7, cycles=6, fs=2000.0, seed=11))
+    bag = write_field(rec, tmp_path / "bag",
+                      extra=(("/camera/image", "sensor_msgs/msg/Image", None, raw),))
+    with ros_context():
+        node = PlayerNode(str(bag), rate=1000.0, exit_when_done=False)
+        try:
+            depth = {p.topic_name: p.qos_profile.depth for p in set(node.pubs.values())}
+        finally:
+            node.destroy_node()
+    assert depth["/camera/image"] == (64 << 20) // len(raw), depth
+    assert depth["/rocker/accel"] == 10000 and depth["/camshaft/tacho"] == 10000, depth
