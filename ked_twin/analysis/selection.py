@@ -515,8 +515,9 @@ def _scan_pairs(exps, pairs: list[Candidate], say, workers, floor2: float) -> Ca
     pairs = sorted(pairs, key=lambda c: c.select_nrmse)
     # ranked at the first effect's lone size, a pair says little: every pair whose second
     # effect is cheap to refit is scanned, the dearer ones only when they already rank well
-    # and the cheap ones leave more than the floor
-    cheap = [c for c in pairs if c.evals < CHEAP_RUNS]
+    # and the cheap ones leave more than the floor (a race's first pass, with stages skipped,
+    # counts fewer runs than the fit)
+    cheap = [c for c in pairs if c.evals < CHEAP_RUNS and not c.skipped]
     dear = [c for c in pairs[:4] if c.evals >= CHEAP_RUNS]
     if not cheap and not dear:
         return None
