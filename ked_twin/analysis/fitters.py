@@ -6,7 +6,9 @@ returns the effect's parameters. Positional and discrete parameters (window, cen
 order, teeth, element) are searched globally: cheap screens (regressors built from the model's
 own trajectory, or superposed sector responses) rank the whole range, the best few are sized on
 their linear sensitivity, and the best of those on the full model is refined locally. Bounds are
-the effect's own (effects.SPECS).
+the effect's own (effects.SPECS). A fitter asks dear(stage) before a costly stage (another
+start, a grid, a refinement of a hopeless start): a round's race (selection._fit_all) runs every
+fitter first without them, and again in full only where the candidate can still matter.
 """
 
 from __future__ import annotations
