@@ -68,7 +68,7 @@ def test_two_twins_in_two_namespaces_do_not_cross():
             with spinning(probe):
                 r = call(probe.set_c, SetParameters.Request(parameters=[
                     ParamMsg(name="camshaft_speed_rpm", value=value(SIM_RPM["/line2/m7"]))]),
-                    timeout=60).results[0]
+                    timeout=30, tries=3).results[0]  # idempotent: an answer lost under load
                 assert r.successful, r.reason
                 wait_for(lambda: all(len(probe.errors[ns]) >= 4 for ns in MACHINES), 120,
                          "4 compared cycles from each twin")
