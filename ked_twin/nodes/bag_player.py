@@ -96,13 +96,19 @@ def history_depth(size: int) -> int:
 
 
 def message_sizes(reader: Reader, conns: list[Connection]) -> dict[str, int]:
-    """The size (bytes) of each topic's first message, its largest over its channels."""
+    """The size (bytes) of each topic's first message, its largest over its channels; a
+    channel whose first message cannot be read is left out (the play meets the damage where
+    it lies, and says so)."""
     out: dict[str, int] = {}
     for c in conns:
-        if c.msgcount:  # an empty channel would have the whole bag read for nothing
+        if not c.msgcount:  # an empty channel would have the whole bag read for nothing
+            continue
+        try:
             for _, _, raw in reader.messages(connections=[c]):
                 out[c.topic] = max(out.get(c.topic, 0), len(raw))
                 break
+        except Exception:  # rosbags raises several kinds on damaged storage
+            continue
     return out
 
 

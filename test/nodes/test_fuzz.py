@@ -107,8 +107,6 @@ def test_player_survives_corrupted_storage(comparator, sound_bag, tmp_path_facto
     or says why not (BagError at open, exit code 2 mid-way); nothing escapes its thread."""
     import shutil
 
-    from ked_twin.nodes.bag_player import BagError, PlayerNode
-
     bag = tmp_path_factory.mktemp("corrupt") / "bag"
     shutil.copytree(sound_bag, bag)
     f = next(bag.glob("*.mcap"))
@@ -117,7 +115,15 @@ def test_player_survives_corrupted_storage(comparator, sound_bag, tmp_path_facto
         at = data.draw(st.integers(0, len(raw) - 1))
         raw[at] = data.draw(st.integers(0, 255))
     f.write_bytes(bytes(raw))
-    try:  # in the ROS context the comparator fixture holds
+    _plays_or_refuses(bag)
+
+
+def _plays_or_refuses(bag) -> None:
+    """The player on bag refuses it at open (a one-line BagError) or plays it to the end
+    (exit code 0, or 2 where it met damage), in the ROS context the comparator fixture holds."""
+    from ked_twin.nodes.bag_player import BagError, PlayerNode
+
+    try:
         node = PlayerNode(str(bag), rate=1000.0, exit_when_done=False)
     except BagError as e:
         assert "\n" not in str(e)
@@ -127,3 +133,18 @@ def test_player_survives_corrupted_storage(comparator, sound_bag, tmp_path_facto
         assert node.exit_code in (0, 2)
     finally:
         node.destroy_node()
+
+
+def test_player_survives_a_damaged_first_chunk(comparator, sound_bag, tmp_path):
+    """The case the fuzz above found: one byte of the first chunk's length changed, so that
+    reading a topic's first message (its size sets the publisher's depth) raised rosbags'
+    ReaderError out of the player's constructor."""
+    import shutil
+
+    bag = tmp_path / "bag"
+    shutil.copytree(sound_bag, bag)
+    f = next(bag.glob("*.mcap"))
+    raw = bytearray(f.read_bytes())
+    raw[2532] = 1
+    f.write_bytes(bytes(raw))
+    _plays_or_refuses(bag)
