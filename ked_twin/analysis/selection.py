@@ -47,11 +47,12 @@ WELL_SHARE = 0.9       # a first effect that removes less is tried with every se
 OWN_REPEAT_MAX = 0.01  # the twin's own cycle-to-cycle change joins the floor, up to this
 STEP_FLOOR_MAX = 0.05  # a play's impacts move the twin 1-4 % at twice its steps; more is the
                        # finer twin on another steady response (0.48 at 200 rpm on one machine)
+STOP = 1.5             # a model whose mean square error is below STOP x the floor's leaves
+                       # nothing to explain: the selection stops there
 # a round's race: a candidate's dear stages (fitters.dear) are skipped where another candidate
-# already leaves no more than the selection's stop (RACE_FLOOR x the floor's mean square) and
-# its own first pass leaves RACE_BEHIND x that one's: it can no longer tie (at 124.7 rpm a
-# ripple's grid, 0.25 NRMSE behind a load at 0.028, took 23 s of the round's 38)
-RACE_FLOOR = 1.5
+# already leaves no more than the selection's stop and its own first pass leaves RACE_BEHIND x
+# that one's mean square: it can no longer tie (at 124.7 rpm a ripple's grid, 0.25 NRMSE
+# behind a load at 0.028, took 23 s of the round's 38)
 RACE_BEHIND = 10.0
 
 
@@ -242,7 +243,7 @@ def _in_race(c: Candidate, out: list[Candidate], floor2: float) -> bool:
     """Whether c's dear stages can still matter: unless another candidate's first pass is
     already at the selection's stop and c's leaves RACE_BEHIND x its mean square."""
     best = min((o.select_nrmse for o in out if o.error is None), default=math.inf)
-    return not (best**2 < RACE_FLOOR * floor2 and c.select_nrmse**2 > RACE_BEHIND * best**2)
+    return not (best**2 < STOP * floor2 and c.select_nrmse**2 > RACE_BEHIND * best**2)
 
 
 def _after(first: Candidate, full: Candidate) -> Candidate:
@@ -282,7 +283,7 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
             floor2 = floor2_0 + step2
             say(f"  floor with {_names(real_of(chosen))}: "
                 f"{math.sqrt(floor2):.4f} (the twin's own step sensitivity with them)")
-        if cur**2 < 1.5 * floor2:
+        if cur**2 < STOP * floor2:
             why = "" if floor2 == floor2_0 else (
                 f", {math.sqrt(floor2 - floor2_0):.4f} of it the twin's own step sensitivity "
                 f"with {_names(real_of(chosen))}")
@@ -388,7 +389,7 @@ def prune(exps: list[Experiment], effects: Effects, floor2: float,
         rest = tuple(x for x in effs if x is not e)
         cur = pooled(exps, "select", effs, weighted=True)[0]
         without = pooled(exps, "select", rest, weighted=True)[0]
-        if (without**2 < 1.5 * floor2  # the rest leave nothing to explain (select's stop)
+        if (without**2 < STOP * floor2  # the rest leave nothing to explain (select's stop)
                 or without**2 - cur**2 < ADD_SHARE * (without**2 - floor2)):
             say(f"  {e.name} dropped: without it select nrmse {without:.4f}, with it "
                 f"{cur:.4f}")
@@ -463,7 +464,7 @@ def _offset_refits(exps: list[Experiment], fits: list[Candidate], say: Callable[
     # a candidate that explains less than the offset alone leaves the offset's work to it
     lead = [c for c in fits if c.name not in fx.NUISANCE and c.error is None
             and c.select_nrmse < alone][:OFFSET_TOP]
-    if lead and lead[0] is fits[0] and fits[0].select_nrmse**2 < 1.5 * floor2:
+    if lead and lead[0] is fits[0] and fits[0].select_nrmse**2 < STOP * floor2:
         lead = lead[:1]
     with ThreadPoolExecutor(max_workers=workers) as pool:
         redone = dict(zip((c.name for c in lead), pool.map(one, lead), strict=True))
@@ -478,7 +479,7 @@ def _offset_undone(exps: list[Experiment], fits: list[Candidate], names: list[st
     mode swings the camshaft: at 415.5 rpm an order-2 ripple looked like a tachometer 4.8 deg
     late, and fitted there left 0.33 of 0.41; with the offset undone, 0.005)."""
     degs = {round(math.degrees(e.ev.offset), 9) for e in exps}
-    if len(degs) != 1 or degs == {0.0} or fits[0].select_nrmse**2 < 1.5 * floor2:
+    if len(degs) != 1 or degs == {0.0} or fits[0].select_nrmse**2 < STOP * floor2:
         return fits
     deg = degs.pop()
     undo = (Effect("tacho_offset", {"deg": -deg}),)
@@ -523,7 +524,7 @@ def _scan_pairs(exps, pairs: list[Candidate], say, workers, floor2: float) -> Ca
         return None
 
     def above_floor(mdl: Effects) -> bool:
-        return _fit_err(exps, mdl) ** 2 >= 1.5 * floor2
+        return _fit_err(exps, mdl) ** 2 >= STOP * floor2
 
     model: Effects | None = None
     with ThreadPoolExecutor(max_workers=workers) as pool:
@@ -745,7 +746,7 @@ def shake(exps: list[Experiment], effects: Effects, floor2: float,
     cur = _fit_err(exps, model)
     rng = np.random.default_rng(0)
     for _ in range(SHAKE_ROUNDS):
-        if cur**2 < 1.5 * floor2:
+        if cur**2 < STOP * floor2:
             break
         x0, lo, hi = (np.asarray(v) for v in _pack(real))
         box = np.array([_box(e.name, k, e.parameters[k]) for e in real for k in _free(e)])
