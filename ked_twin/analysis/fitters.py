@@ -309,8 +309,7 @@ def fit_unbalance(ev: FitView, target: np.ndarray) -> dict[str, float]:
     q = from_(t, ph)
     moved = (abs(q["torque"] - t) > NONLINEAR_MOVE * max(t, 1e-9)
              or abs(math.remainder(q["phase"] - ph, TWO_PI)) > math.radians(20.0))
-    if (moved and cost(q) < 0.5 * float(np.sum((target - ev.nominal) ** 2))
-            and dear("unbalance restarts")):
+    if moved and _removes_half(ev, target, cost(q)) and dear("unbalance restarts"):
         # a plain unbalance is only nonlinear (every start lands on one optimum): done once
         # two starts in a row come back to the best without bettering it
         same = 0
@@ -355,7 +354,7 @@ HOPELESS = 0.8  # a positional fit whose best start leaves this share of the res
 def _hopeless(ev: FitView, target: np.ndarray, cost: float, stage: str) -> bool:
     """Whether a positional fit's best start, leaving sse cost, removes less than a fifth of
     the residual and its refinement (its dear stage `stage`) is to be skipped now."""
-    return cost > HOPELESS * float(np.sum((target - ev.nominal) ** 2)) and not dear(stage)
+    return cost > HOPELESS * _left(ev, target) and not dear(stage)
 
 
 def _worth_another(ev: FitView, target: np.ndarray, cost: float, stage: str) -> bool:
@@ -718,7 +717,12 @@ def _removes_half(view: FitView, target: np.ndarray, cost: float) -> bool:
     positional fit that does is worth another start; a load under a tachometer correction
     that does not leaves the correction as the tachometer's own (a nominal machine's offset,
     the selection's nuisance), and no load is fitted under it."""
-    return cost < 0.5 * float(np.sum((view.nominal - target) ** 2))
+    return cost < 0.5 * _left(view, target)
+
+
+def _left(view: FitView, target: np.ndarray) -> float:
+    """The sse view alone leaves against the target (what a fit on top of it starts from)."""
+    return float(np.sum((view.nominal - target) ** 2))
 
 
 def _torque_with_shift(ev: FitView, target: np.ndarray, q: dict[str, float], view: FitView,

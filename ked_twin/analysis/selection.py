@@ -173,16 +173,17 @@ def _fit_view(exps: list[Experiment], base: Effects):
     return ev, np.concatenate([e.fit_mean / (e.scale / s0) for e in exps])
 
 
-def fit_candidate(exps: list[Experiment], name: str, base: Effects, cheap: bool = False
+def fit_candidate(exps: list[Experiment], name: str, base: Effects, dear_stages: bool = True
                   ) -> Candidate:
-    """Fit one effect on top of base on the fit cycles of every experiment (cheap: without
-    the fitter's dear stages, noted in the candidate's `skipped`)."""
+    """Fit one effect on top of base on the fit cycles of every experiment (without the
+    fitter's dear stages where dear_stages is False: a race's first pass, the stages it
+    skipped noted in the candidate's `skipped`)."""
     t0 = time.perf_counter()
     ev, target = _fit_view(exps, base)
     e0 = runs_here()
     skipped: list[str] = []
     try:
-        if cheap:
+        if not dear_stages:
             with first_pass() as skipped:
                 params = FITTERS[name](ev, target)
         else:
@@ -225,9 +226,10 @@ def _fit_all(exps, names, base, say, workers, floor2: float | None = None) -> li
     rank = {n: i for i, n in enumerate(DEAREST_FIRST)}
     names = sorted(names, key=lambda n: rank.get(n, len(rank)))
     with ThreadPoolExecutor(max_workers=workers) as pool:
-        out = list(pool.map(lambda n: fit_candidate(exps, n, base, floor2 is not None), names))
+        out = list(pool.map(lambda n: fit_candidate(exps, n, base, floor2 is None), names))
         if floor2 is not None:
-            again = [c for c in out if c.skipped and _in_race(c, out, floor2)]
+            best = min((c.select_nrmse for c in out if c.error is None), default=math.inf)
+            again = [c for c in out if c.skipped and _in_race(c, best, floor2)]
             full = pool.map(lambda c: fit_candidate(exps, c.name, base), again)
             redone = {c.name: _after(c, f) for c, f in zip(again, full, strict=True)}
             out = [redone.get(c.name, c) for c in out]
@@ -239,10 +241,10 @@ def _fit_all(exps, names, base, say, workers, floor2: float | None = None) -> li
     return sorted(out, key=lambda c: c.select_nrmse)
 
 
-def _in_race(c: Candidate, out: list[Candidate], floor2: float) -> bool:
-    """Whether c's dear stages can still matter: unless another candidate's first pass is
-    already at the selection's stop and c's leaves RACE_BEHIND x its mean square."""
-    best = min((o.select_nrmse for o in out if o.error is None), default=math.inf)
+def _in_race(c: Candidate, best: float, floor2: float) -> bool:
+    """Whether c's dear stages can still matter: unless the round's best first pass (select
+    nrmse `best`) is already at the selection's stop and c's leaves RACE_BEHIND x its mean
+    square."""
     return not (best**2 < STOP * floor2 and c.select_nrmse**2 > RACE_BEHIND * best**2)
 
 
