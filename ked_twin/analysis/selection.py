@@ -219,26 +219,65 @@ DEAREST_FIRST = ("process_load", "rocker_unbalance", "input_speed_ripple", "cam_
                  "belt_stiffness_loss")
 
 
+class _Round:
+    """A round's candidates fitted on top of base: with floor2, a race (first passes now, the
+    full fits of those still in it when complete() is asked, against the best so far, which
+    may be a pair scanned in between); without it, full fits at once."""
+
+    def __init__(self, exps, names, base: Effects, workers: int, floor2: float | None = None):
+        rank = {n: i for i, n in enumerate(DEAREST_FIRST)}
+        self.exps, self.base, self.workers, self.floor2 = exps, base, workers, floor2
+        names = sorted(names, key=lambda n: rank.get(n, len(rank)))
+        self.fits = self._map(lambda n: fit_candidate(exps, n, base, floor2 is None), names)
+        self._done = floor2 is None
+
+    def _map(self, fn, items) -> list:
+        with ThreadPoolExecutor(max_workers=self.workers) as pool:
+            return list(pool.map(fn, items))
+
+    def _refit(self, which: Callable[[Candidate], bool]) -> None:
+        again = [c for c in self.fits if c.skipped and which(c)]
+        full = self._map(lambda c: fit_candidate(self.exps, c.name, self.base), again)
+        redone = {c.name: _after(c, f) for c, f in zip(again, full, strict=True)}
+        self.fits = [redone.get(c.name, c) for c in self.fits]
+
+    def cheap_in_full(self) -> list[Candidate]:
+        """Every candidate whose first pass counted fewer than CHEAP_RUNS model runs, in full
+        (a pair scan's cheap second effects: a full fit counts no fewer runs than its first
+        pass, so no dearer one can be cheap)."""
+        if not self._done:
+            self._refit(lambda c: c.evals < CHEAP_RUNS)
+        return self.fits
+
+    def complete(self, best: float = math.inf) -> list[Candidate]:
+        """The candidates, every one still in the race against the round's best first pass and
+        `best` (select nrmse) fitted in full; the others keep their first pass."""
+        if not self._done and self.floor2 is not None:
+            floor2 = self.floor2
+            best = min([best, *(c.select_nrmse for c in self.fits if c.error is None)])
+            self._refit(lambda c: _in_race(c, best, floor2))
+            self._done = True
+        return self.fits
+
+    def pairable(self) -> list[Candidate]:
+        """complete()'s candidates a pair scan may take as second effects."""
+        return _pairable(self.complete())
+
+    def said(self, say: Callable[[str], None]) -> list[Candidate]:
+        """The completed candidates, each said, best first."""
+        for c in self.complete():
+            say(f"  {'+'.join(e.name for e in c.base) + ' + ' if c.base else ''}{c.name:20s} "
+                f"select nrmse {c.select_nrmse:.4f}  ({c.seconds:.2f} s, {c.evals} model runs) "
+                f"{_fmt(c.parameters)}"
+                + (f"  [far behind: no {', '.join(c.skipped)}]" if c.skipped else ""))
+        return sorted(self.fits, key=lambda c: c.select_nrmse)
+
+
 def _fit_all(exps, names, base, say, workers, floor2: float | None = None) -> list[Candidate]:
     """Every candidate fitted on top of base, best first. With floor2, a race: all first
     without their dear stages, then again in full those that can still matter (_in_race);
     the others keep their first pass, its skipped stages noted."""
-    rank = {n: i for i, n in enumerate(DEAREST_FIRST)}
-    names = sorted(names, key=lambda n: rank.get(n, len(rank)))
-    with ThreadPoolExecutor(max_workers=workers) as pool:
-        out = list(pool.map(lambda n: fit_candidate(exps, n, base, floor2 is None), names))
-        if floor2 is not None:
-            best = min((c.select_nrmse for c in out if c.error is None), default=math.inf)
-            again = [c for c in out if c.skipped and _in_race(c, best, floor2)]
-            full = pool.map(lambda c: fit_candidate(exps, c.name, base), again)
-            redone = {c.name: _after(c, f) for c, f in zip(again, full, strict=True)}
-            out = [redone.get(c.name, c) for c in out]
-    for c in out:
-        say(f"  {'+'.join(e.name for e in c.base) + ' + ' if c.base else ''}{c.name:20s} "
-            f"select nrmse {c.select_nrmse:.4f}  ({c.seconds:.2f} s, {c.evals} model runs) "
-            f"{_fmt(c.parameters)}"
-            + (f"  [far behind: no {', '.join(c.skipped)}]" if c.skipped else ""))
-    return sorted(out, key=lambda c: c.select_nrmse)
+    return _Round(exps, names, base, workers, floor2).said(say)
 
 
 def _in_race(c: Candidate, best: float, floor2: float) -> bool:
@@ -295,18 +334,12 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
         names = [n for n in candidates if n not in {e.name for e in chosen}]
         if not names:
             break
-        fits = _fit_all(exps, names, chosen, say, workers, floor2)
-        if not chosen and "tacho_offset" in candidates:
-            fits = _offset_refits(exps, fits, say, workers, floor2)
-            fits = _offset_undone(exps, fits, names, say, workers, floor2)
-        rounds.append(fits)
-        excess = cur**2 - floor2
-        best = fits[0]
-        gain = cur**2 - best.select_nrmse**2
         if partial and len(real_of(chosen)) == 1:
             # the first effect left much: fitted alone it took a wrong size (a play without
             # what rattles it), so its size is scanned under each second, against a rescan
-            # of it alone
+            # of it alone; the round's dear full fits wait for that scan, which they rarely
+            # beat (at 200 rpm a play and an unbalance: 90 s of them, behind the pair)
+            rnd = _Round(exps, names, chosen, workers, floor2)
             lone = _rescan_alone(exps, chosen)
             cur_lone = pooled(exps, "select", lone, weighted=True)[0]
             if cur_lone < cur:
@@ -316,12 +349,25 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
             # sensitivity: that grows the floor for a next effect, and at a pair's rim (the
             # bench's play and unbalance at 200 rpm: 0.033, the hole beside it 0.0075) it is
             # large where impacts are marginal
-            pair = _scan_pairs(exps, [c for c in fits if c.name not in fx.NUISANCE
-                                      and c.error is None], say, workers, floor2_0)
+            pair = _scan_pairs(exps, _pairable(rnd.cheap_in_full()), say, workers, floor2_0,
+                               full=rnd.pairable)
+            rnd.complete(pair.select_nrmse if pair is not None else math.inf)
+            fits = rnd.said(say)
+            rounds.append(fits)
+            excess, best = cur**2 - floor2, fits[0]
             if pair is not None and pair.select_nrmse < best.select_nrmse:
                 rounds.append([pair])
                 best = pair
-            gain, excess = cur**2 - best.select_nrmse**2, cur**2 - floor2
+            gain = cur**2 - best.select_nrmse**2
+        else:
+            fits = _fit_all(exps, names, chosen, say, workers, floor2)
+            if not chosen and "tacho_offset" in candidates:
+                fits = _offset_refits(exps, fits, say, workers, floor2)
+                fits = _offset_undone(exps, fits, names, say, workers, floor2)
+            rounds.append(fits)
+            excess = cur**2 - floor2
+            best = fits[0]
+            gain = cur**2 - best.select_nrmse**2
         if chosen:  # the best candidate that passes its own share of what is left
             best = next((c for c in (best, *fits) if cur**2 - c.select_nrmse**2
                          >= _later_share(c, rounds[0]) * cur**2), best)
@@ -496,33 +542,56 @@ def _offset_undone(exps: list[Experiment], fits: list[Candidate], names: list[st
     return sorted(by.values(), key=lambda c: c.select_nrmse)
 
 
+def _pairable(fits: list[Candidate]) -> list[Candidate]:
+    """The candidates a pair scan may take as second effects: real ones that were fitted."""
+    return [c for c in fits if c.name not in fx.NUISANCE and c.error is None]
+
+
 def _best_pair(exps, fits: list[Candidate], say, workers, floor2: float) -> Candidate | None:
     """The best second effect on top of the best first one (every other candidate: effects
     that interact strongly need not help alone) and of the runner-up (the promising ones).
     The first effect fitted alone takes more than its share, so its size is scanned with the
-    second refitted on each; the best two pairs are refined jointly, the better backfitted."""
-    pairs: list[Candidate] = []
+    second refitted on each; the best two pairs are refined jointly, the better backfitted.
+    The dear full fits of the seconds to the best wait for the cheap pairs' scan."""
+    rounds = []
     for k, first in enumerate(fits[:2]):
         others = [c.name for c in (fits if k == 0 else fits[:5]) if c.name != first.name
                   and c.name not in fx.NUISANCE]
-        pairs += _fit_all(exps, others, first.model, say, workers, floor2)[:None if k == 0
-                                                                            else 1]
-    return _scan_pairs(exps, pairs, say, workers, floor2)
+        rounds.append(_Round(exps, others, first.model, workers, floor2))
+
+    def seconds(fitted: Callable[[_Round], list[Candidate]]) -> list[Candidate]:
+        # the runner-up's best second is the best full fit: that round is completed at once
+        best = sorted(rounds[1].complete(), key=lambda c: c.select_nrmse)[:1] if rounds[1:] \
+            else []
+        return fitted(rounds[0]) + best
+
+    pair = _scan_pairs(exps, seconds(_Round.cheap_in_full), say, workers, floor2,
+                       full=lambda: seconds(_Round.complete))
+    for rnd in rounds:
+        rnd.complete(pair.select_nrmse if pair is not None else math.inf)
+        rnd.said(say)
+    return pair
 
 
-def _scan_pairs(exps, pairs: list[Candidate], say, workers, floor2: float) -> Candidate | None:
+def _scan_pairs(exps, pairs: list[Candidate], say, workers, floor2: float,
+                full: Callable[[], list[Candidate]] | None = None) -> Candidate | None:
     """Pairs (second effects fitted on top of a first) with the first's size scanned under
     each, the best two refined jointly, the better backfitted. The best-ranked cheap pairs
     (one per worker) are settled first: where that reaches the floor, what is left is noise,
-    and the others are not scanned."""
+    and the others are not scanned. Where pairs holds a race's first passes (the cheap ones in
+    full), full() gives the full fits, asked for only where the dear pairs are scanned."""
     pairs = sorted(pairs, key=lambda c: c.select_nrmse)
     # ranked at the first effect's lone size, a pair says little: every pair whose second
     # effect is cheap to refit is scanned, the dearer ones only when they already rank well
     # and the cheap ones leave more than the floor (a race's first pass, with stages skipped,
     # counts fewer runs than the fit)
     cheap = [c for c in pairs if c.evals < CHEAP_RUNS and not c.skipped]
-    dear = [c for c in pairs[:4] if c.evals >= CHEAP_RUNS]
-    if not cheap and not dear:
+
+    def dear() -> list[Candidate]:
+        ranked = sorted(full(), key=lambda c: c.select_nrmse) if full else pairs
+        return [c for c in ranked[:4] if c.evals >= CHEAP_RUNS]
+
+    if not cheap and not dear():
         return None
 
     def above_floor(mdl: Effects) -> bool:
@@ -536,8 +605,8 @@ def _scan_pairs(exps, pairs: list[Candidate], say, workers, floor2: float) -> Ca
         if model is None or above_floor(model):
             models += list(pool.map(lambda c: _profile_scan(exps, c.model, True),
                                     cheap[workers:]))
-            if dear and all(above_floor(mdl) for mdl in models):
-                models += list(pool.map(lambda c: _profile_scan(exps, c.model, False), dear))
+            if all(above_floor(mdl) for mdl in models) and (far := dear()):
+                models += list(pool.map(lambda c: _profile_scan(exps, c.model, False), far))
             rest = _settle(exps, models, floor2, workers)
             if model is None or _fit_err(exps, rest) < _fit_err(exps, model):
                 model = rest

@@ -253,3 +253,34 @@ def test_a_hopeless_window_is_not_refined_beside_an_unbalance_at_the_floor():
     full = fit_candidate(_experiments(rec), "process_load", ())
     assert not full.skipped
     assert load.evals < full.evals and full.fit_nrmse < load.fit_nrmse, (load, full)
+
+
+def test_a_pair_at_the_floor_leaves_the_rounds_dear_fits_at_their_first_pass():
+    """A first effect fitted too large, and the round on top of it: the pair scan of the cheap
+    second (an unbalance, in full) reaches the floor before any dear full fit runs, so the
+    ripple's full fit is never asked for (its first pass kept, the stages it skipped named)."""
+    from ked_twin.analysis.selection import (STOP, _pairable, _Round, _scan_pairs,
+                                             floor2_of)
+
+    rec = simulate(PlantConfig(rpm=250.0, cycles=6, seed=5, noise_rel=0.003),
+                   [{"name": "friction_increase", "parameters": {"Mf2": 2.0}},
+                    {"name": "rocker_unbalance", "parameters": {"torque": 0.7, "phase": 1.5}}])
+    exps = _experiments(rec)
+    floor2 = floor2_of(exps)
+    first = (Effect("friction_increase", {"Mf2": 2.6}),)
+    rnd = _Round(exps, ["input_speed_ripple", "rocker_unbalance"], first, 2, floor2)
+    asked: list[int] = []
+
+    def full():
+        asked.append(1)
+        return rnd.pairable()
+
+    pair = _scan_pairs(exps, _pairable(rnd.cheap_in_full()), lambda _s: None, 2, floor2,
+                       full=full)
+    assert pair is not None and [e.name for e in pair.model] == ["friction_increase",
+                                                                 "rocker_unbalance"], pair
+    assert pair.select_nrmse**2 < STOP * floor2, (pair.select_nrmse, floor2)
+    assert not asked
+    fits = {c.name: c for c in rnd.complete(pair.select_nrmse)}
+    assert not fits["rocker_unbalance"].skipped
+    assert "every order's phase scan" in fits["input_speed_ripple"].skipped, fits
