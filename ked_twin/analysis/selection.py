@@ -411,8 +411,7 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
         reason = "no candidate"
     sel = Selection(chosen, reason, rounds, floor)
     if len(real_of(chosen)) > 1:
-        sel.effects = prune(exps, shake(exps, joint_refine(exps, backfit(exps, chosen, sweeps=2)),
-                                        floor2_0, workers), floor2_0, say)
+        sel.effects = prune(exps, refined(exps, chosen, floor2_0, workers), floor2_0, say)
         if len(real_of(sel.effects)) < len(real_of(chosen)):
             kept = real_of(sel.effects)
             sel.reason += (f"; refined together, {_names(kept)} explain"
@@ -421,6 +420,17 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
     sel.ambiguous = list(dict.fromkeys(n for t in sel.ties for n in t))
     sel.uncertainty = uncertainties(exps, sel.effects)
     return sel
+
+
+def refined(exps: list[Experiment], effects: Effects, floor2: float, workers: int = 2
+            ) -> Effects:
+    """Effects taken one by one (each take refined them jointly), backfitted and refined
+    together at the end; where their fit error is already below the selection's stop, as they
+    are: what is left is noise (the bench's play and unbalance at 200 rpm: 24 s that moved
+    nothing)."""
+    if _fit_err(exps, effects) ** 2 < STOP * floor2:
+        return tuple(effects)
+    return shake(exps, joint_refine(exps, backfit(exps, effects, sweeps=2)), floor2, workers)
 
 
 def prune(exps: list[Experiment], effects: Effects, floor2: float,

@@ -259,8 +259,7 @@ def test_a_pair_at_the_floor_leaves_the_rounds_dear_fits_at_their_first_pass():
     """A first effect fitted too large, and the round on top of it: the pair scan of the cheap
     second (an unbalance, in full) reaches the floor before any dear full fit runs, so the
     ripple's full fit is never asked for (its first pass kept, the stages it skipped named)."""
-    from ked_twin.analysis.selection import (STOP, _pairable, _Round, _scan_pairs,
-                                             floor2_of)
+    from ked_twin.analysis.selection import STOP, _pairable, _Round, _scan_pairs, floor2_of
 
     rec = simulate(PlantConfig(rpm=250.0, cycles=6, seed=5, noise_rel=0.003),
                    [{"name": "friction_increase", "parameters": {"Mf2": 2.0}},
@@ -284,3 +283,27 @@ def test_a_pair_at_the_floor_leaves_the_rounds_dear_fits_at_their_first_pass():
     fits = {c.name: c for c in rnd.complete(pair.select_nrmse)}
     assert not fits["rocker_unbalance"].skipped
     assert "every order's phase scan" in fits["input_speed_ripple"].skipped, fits
+
+
+def test_effects_at_the_floor_are_not_backfitted_again(monkeypatch):
+    """The end of the selection (refined): effects whose fit error is below the stop are
+    returned as they are, no backfit run; a wrong pair above it is backfitted and improved."""
+    import ked_twin.analysis.selection as sel
+
+    rec = simulate(PlantConfig(rpm=250.0, cycles=6, seed=5, noise_rel=0.003),
+                   [{"name": "friction_increase", "parameters": {"Mf2": 2.0}},
+                    {"name": "rocker_unbalance", "parameters": {"torque": 0.7, "phase": 1.5}}])
+    exps = _experiments(rec)
+    floor2 = sel.floor2_of(exps)
+    calls: list[int] = []
+    real_backfit = sel.backfit
+    monkeypatch.setattr(sel, "backfit", lambda *a, **k: calls.append(1) or real_backfit(*a, **k))
+    truth = (Effect("friction_increase", {"Mf2": 2.0}),
+             Effect("rocker_unbalance", {"torque": 0.7, "phase": 1.5}))
+    assert sel.refined(exps, truth, floor2) == truth
+    assert not calls
+    wrong = (Effect("friction_increase", {"Mf2": 2.6}),
+             Effect("rocker_unbalance", {"torque": 0.4, "phase": 1.2}))
+    out = sel.refined(exps, wrong, floor2)
+    assert calls
+    assert sel._fit_err(exps, out) < sel._fit_err(exps, wrong)
