@@ -336,15 +336,10 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
             break
         if partial and len(real_of(chosen)) == 1:
             # the first effect left much: fitted alone it took a wrong size (a play without
-            # what rattles it), so its size is scanned under each second, against a rescan
-            # of it alone; the round's dear full fits wait for that scan, which they rarely
-            # beat (at 200 rpm a play and an unbalance: 90 s of them, behind the pair)
+            # what rattles it), so its size is scanned under each second, against its rescan
+            # alone (at its take); the round's dear full fits wait for that scan, which they
+            # rarely beat (at 200 rpm a play and an unbalance: 90 s of them, behind the pair)
             rnd = _Round(exps, names, chosen, workers, floor2)
-            lone = _rescan_alone(exps, chosen)
-            cur_lone = pooled(exps, "select", lone, weighted=True)[0]
-            if cur_lone < cur:
-                say(f"  {real_of(lone)[0].name} rescanned alone: select nrmse {cur_lone:.4f}")
-                chosen, cur = lone, cur_lone
             # a pair's own fit is judged against the floor without the lone effect's step
             # sensitivity: that grows the floor for a next effect, and at a pair's rim (the
             # bench's play and unbalance at 200 rpm: 0.033, the hole beside it 0.0075) it is
@@ -374,15 +369,28 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
             gain = cur**2 - best.select_nrmse**2
         if gain >= ADD_SHARE * excess and (not chosen or gain >= _later_share(best, rounds[0])
                                            * cur**2):
-            partial = not chosen and gain < WELL_SHARE * excess
+            first = not chosen
             ties[best.name] = _ties(fits, best, floor2)
-            chosen, cur = best.model, best.select_nrmse
-            reason = (f"{_names(real_of(chosen))} remove"
-                      f"{'s' if len(real_of(chosen)) == 1 else ''} "
-                      f"{100 * gain / excess:.0f} % of the error above the floor")
+            prev, chosen, cur = cur, best.model, best.select_nrmse
             if len(chosen) > 1:  # settle them together (an offset with its effect too)
                 chosen = shake(exps, joint_refine(exps, chosen), floor2_0, workers)
                 cur = pooled(exps, "select", chosen, weighted=True)[0]
+            if first and cur**2 >= STOP * floor2:
+                # fitted alone, an impact's size can stop in a hole of its cost beside the
+                # truth's: its size is rescanned alone before anything is fitted on top (a
+                # play at 247 rpm fitted 14 % large left 0.166, and a ripple was taken for
+                # that; rescanned, 0.007)
+                lone = _rescan_alone(exps, chosen)
+                cur_lone = pooled(exps, "select", lone, weighted=True)[0]
+                if cur_lone < cur:
+                    say(f"  {real_of(lone)[0].name} rescanned alone: select nrmse "
+                        f"{cur_lone:.4f}  {_fmt(real_of(lone)[0].parameters)}")
+                    chosen, cur = lone, cur_lone
+            gain = prev**2 - cur**2
+            partial = first and gain < WELL_SHARE * excess
+            reason = (f"{_names(real_of(chosen))} remove"
+                      f"{'s' if len(real_of(chosen)) == 1 else ''} "
+                      f"{100 * gain / excess:.0f} % of the error above the floor")
         elif gain >= PAIR_SHARE * excess and not chosen:  # pairs: for the first step only
             pair = _best_pair(exps, fits, say, workers, floor2)
             gain2 = cur**2 - pair.select_nrmse**2 if pair else 0.0

@@ -307,3 +307,27 @@ def test_effects_at_the_floor_are_not_backfitted_again(monkeypatch):
     out = sel.refined(exps, wrong, floor2)
     assert calls
     assert sel._fit_err(exps, out) < sel._fit_err(exps, wrong)
+
+
+def test_a_lone_play_fitted_beside_its_hole_is_rescanned_before_a_second_is_fitted():
+    """The play identification_rates draws for seed 1 (g3 0.00211 at 247 rpm): fitted alone
+    it stopped 14 % large, leaving 0.166 against a floor of 0.042, and an order-6 ripple was
+    taken for what was left (0.044 after, 212 s). Its size rescanned at its take, the play
+    alone reaches the floor: one effect, within 2 %."""
+    from ked_twin.analysis.pipeline import analyse, errors
+    from ked_twin.model.effects import NAMES
+
+    from .effect_cases import draw_case
+
+    rng = np.random.default_rng(1 * 100 + NAMES.index("cam_backlash"))
+    effect, rpm = draw_case("cam_backlash", rng)
+    rec = simulate(PlantConfig(rpm=rpm, cycles=10, noise_rel=0.003,
+                               seed=int(rng.integers(1_000_000))), [effect])
+    said: list[str] = []
+    a = analyse([(make_recording(rec.t, rec.a_t, rec.tacho, "plant"), "plant")], nominal(),
+                said.append)
+    assert [e.name for e in a.selection.effects] == ["cam_backlash"], a.selection.effects
+    g3 = a.selection.effects[0].parameters["g3"]
+    assert abs(g3 - effect.parameters["g3"]) < 0.02 * effect.parameters["g3"], (g3, effect)
+    assert errors(a)["after"]["nrmse"] < 0.02
+    assert any("rescanned alone" in s for s in said), said
