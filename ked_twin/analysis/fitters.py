@@ -345,7 +345,10 @@ def fit_gravity(ev: FitView, target: np.ndarray) -> dict[str, float]:
     return {"phase": float(math.atan2(-w, u) % TWO_PI)}
 
 
-ANOTHER_START_FLOOR = 1.5  # a refined fit left above this x the floor tries another start
+# a refined fit left above the floor tries another start: the truth would reach it (at 1.5x,
+# the selection's stop, a load at 340.6 rpm refined 16 deg late to 1.49x was kept; the truth's
+# window leaves 0.4x)
+ANOTHER_START_FLOOR = 1.0
 HOPELESS = 0.8  # a positional fit whose best start leaves this share of the residual's sse
 #                 has its refinement as a dear stage (a load at 251.3 rpm beside the unbalance
 #                 that explains the recording: 274 model runs, 4.1 s of the round's 10)

@@ -132,6 +132,24 @@ def test_process_load_residual_is_described_in_its_window(tmp_path):
     assert abs(p["from_deg"] - 215.0) < 10 and abs(p["to_deg"] - 262.0) < 10
 
 
+def test_a_load_fitted_short_of_its_opening_edge_is_scanned_wide(tmp_path):
+    """The load identification_rates draws for seed 1 (1.43 N m over 207.6-245.2 deg at 340.6
+    rpm): refined from its best start it opened 16 deg late at 0.024 NRMSE, 1.49x the floor,
+    where another start was tried only above 1.5x; the truth reaches 0.006. Any refined fit
+    above the floor now tries the wide edge scan, and the window is the truth's."""
+    rng = np.random.default_rng(1 * 100 + NAMES.index("process_load"))
+    effect, rpm = draw_case("process_load", rng)
+    rec = simulate(PlantConfig(rpm=rpm, cycles=10, noise_rel=0.003,
+                               seed=int(rng.integers(1_000_000))), effect)
+    r = run(tmp_path, rec)
+    assert [e["name"] for e in r["effects"]] == ["process_load"], r["effects"]
+    p, truth = r["effects"][0]["parameters"], effect.parameters
+    for k in ("from_deg", "to_deg"):
+        assert abs(p[k] - truth[k]) < 2.0, (p, truth)
+    assert abs(p["torque"] / truth["torque"] - 1.0) < 0.05, (p, truth)
+    assert r["error_after"]["nrmse"] < 0.012, r["error_after"]
+
+
 def test_a_small_load_ending_in_the_dwell_is_fitted_out_of_the_first_starts_basin(tmp_path):
     """At 180 rpm a 0.5 N m load over 100-140 deg responds far from the sectors' superposition
     the screen ranks by: the best start (102-130) refines into a ripple of the cost at 0.03
