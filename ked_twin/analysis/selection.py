@@ -701,6 +701,8 @@ def _rescan_alone(exps: list[Experiment], model: Effects) -> Effects:
     for a second effect whose pair scan also moves the first (the cost of an impact effect
     has narrow holes, and a fit can stop beside one)."""
     nuis = tuple(e for e in model if e.name in fx.NUISANCE)
+    if len(real_of(model)) != 1:  # a nuisance taken alone has no size to rescan
+        return model
     (first,) = real_of(model)
     best = (_fit_err(exps, model), model)
     for scaled in _resized(first, DENSE):

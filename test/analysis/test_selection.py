@@ -331,3 +331,21 @@ def test_a_lone_play_fitted_beside_its_hole_is_rescanned_before_a_second_is_fitt
     assert abs(g3 - effect.parameters["g3"]) < 0.02 * effect.parameters["g3"], (g3, effect)
     assert errors(a)["after"]["nrmse"] < 0.02
     assert any("rescanned alone" in s for s in said), said
+
+
+def test_a_rescan_alone_leaves_a_model_without_one_real_effect_as_it_is():
+    """The first effect's rescan at its take: a tachometer offset taken alone (a nuisance, no
+    size) or two effects come back as they are; one effect fitted 40 % large is rescanned
+    toward the truth."""
+    from ked_twin.analysis.selection import _rescan_alone
+
+    rec = simulate(PlantConfig(rpm=250.0, cycles=6, seed=5, noise_rel=0.003),
+                   [{"name": "rocker_unbalance", "parameters": {"torque": 0.7, "phase": 1.5}}])
+    exps = _experiments(rec)
+    off = (Effect("tacho_offset", {"deg": 0.3}),)
+    assert _rescan_alone(exps, off) == off
+    two = (Effect("rocker_unbalance", {"torque": 0.7, "phase": 1.5}),
+           Effect("friction_increase", {"Mf2": 0.6}))
+    assert _rescan_alone(exps, two) == two
+    (out,) = _rescan_alone(exps, (Effect("rocker_unbalance", {"torque": 0.98, "phase": 1.5}),))
+    assert abs(out.parameters["torque"] - 0.7) < 0.05, out
