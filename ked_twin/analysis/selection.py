@@ -348,21 +348,18 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
                                full=rnd.pairable)
             rnd.complete(pair.select_nrmse if pair is not None else math.inf)
             fits = rnd.said(say)
-            rounds.append(fits)
-            excess, best = cur**2 - floor2, fits[0]
-            if pair is not None and pair.select_nrmse < best.select_nrmse:
-                rounds.append([pair])
-                best = pair
-            gain = cur**2 - best.select_nrmse**2
         else:
+            pair = None
             fits = _fit_all(exps, names, chosen, say, workers, floor2)
             if not chosen and "tacho_offset" in candidates:
                 fits = _offset_refits(exps, fits, say, workers, floor2)
                 fits = _offset_undone(exps, fits, names, say, workers, floor2)
-            rounds.append(fits)
-            excess = cur**2 - floor2
-            best = fits[0]
-            gain = cur**2 - best.select_nrmse**2
+        rounds.append(fits)
+        excess, best = cur**2 - floor2, fits[0]
+        if pair is not None and pair.select_nrmse < best.select_nrmse:
+            rounds.append([pair])
+            best = pair
+        gain = cur**2 - best.select_nrmse**2
         if chosen:  # the best candidate that passes its own share of what is left
             best = next((c for c in (best, *fits) if cur**2 - c.select_nrmse**2
                          >= _later_share(c, rounds[0]) * cur**2), best)
