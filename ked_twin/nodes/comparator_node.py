@@ -809,7 +809,7 @@ class ComparatorNode(Node):
         self._watch(cycle, c, gen, counts=not no_motion)
         self.get_logger().info(f"cycle {self.cycles_compared}: {c.rpm:.1f} rpm, nrmse "
                                f"{c.nrmse:.3f}, rms error {c.rms_error:.0f}, peak error "
-                               f"{c.peak_error:.0f} rad/s^2")
+                               f"{c.peak_error:.0f} rad/s^2", throttle_duration_sec=1.0)
 
     def _send(self, pub, msg) -> None:
         """Publish msg unless the node is being destroyed: the compare worker and the analyses

@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import os
+import signal
+import subprocess
 import threading
 import time
 from contextlib import contextmanager
+from pathlib import Path
 
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
@@ -88,3 +91,38 @@ def ros_context():
         yield
     finally:
         rclpy.try_shutdown()
+
+
+
+def node_process(cmd: list[str], log: Path) -> subprocess.Popen:
+    """A node started as `ros2 run` would, its stderr to the file `log` (a pipe nobody reads
+    until the end fills at 64 KB, some minutes of a comparator's log, and blocks the node),
+    with Python's faulthandler on: SIGABRT (from `stopped`) dumps every thread's stack."""
+    with open(log, "w") as f:
+        p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=f, text=True,
+                             env={**os.environ, "PYTHONFAULTHANDLER": "1"})
+    p.log = log
+    return p
+
+
+def stopped(procs: list[subprocess.Popen], timeout: float = 20.0) -> list[str]:
+    """SIGTERM every process of node_process(), then their logs once all have exited. One
+    still running `timeout` s later is aborted and the failure shows its threads' stacks: where
+    it hung, not only that it did."""
+    for p in procs:
+        if p.poll() is None:
+            p.terminate()
+    deadline = time.monotonic() + timeout
+    hung = []
+    for p in procs:
+        try:
+            p.wait(timeout=max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            p.send_signal(signal.SIGABRT)
+            p.wait(timeout=10)
+            hung.append(p)
+    logs = [p.log.read_text(errors="replace") for p in procs]
+    assert not hung, "\n\n".join(
+        f"{' '.join(map(str, p.args[1:3]))} did not exit {timeout:g} s after SIGTERM; at "
+        f"SIGABRT:\n{logs[procs.index(p)][-6000:]}" for p in hung)
+    return logs

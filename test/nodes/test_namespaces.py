@@ -17,7 +17,7 @@ from std_msgs.msg import Float64MultiArray
 
 from ked_twin.nodes.messages import read_labelled_array
 
-from .rosutil import call, ros_context, spinning, wait_for
+from .rosutil import call, node_process, ros_context, spinning, stopped, wait_for
 from .test_param_sim import ParamMsg, value
 
 pytestmark = pytest.mark.ros
@@ -26,7 +26,7 @@ MACHINES = {"/line1/m1": ("nominal_160", 160.4), "/line2/m7": ("machine_b_300", 
 SIM_RPM = {"/line1/m1": 160.0, "/line2/m7": 240.0}  # line2's sim is set to 240 while running
 
 
-def start(ns: str, bag: str) -> list[subprocess.Popen]:
+def start(ns: str, bag: str, logs: Path) -> list[subprocess.Popen]:
     mod = [sys.executable, "-m"]
     ros = ["--ros-args", "-r", f"__ns:={ns}"]
     cmds = [[*mod, "ked_twin.nodes.param_node", *ros],
@@ -34,8 +34,8 @@ def start(ns: str, bag: str) -> list[subprocess.Popen]:
             [*mod, "ked_twin.nodes.comparator_node", *ros],
             [*mod, "ked_twin.nodes.bag_player", str(ROOT / "bags" / bag), "--loop",
              "--wait-for-subscribers", "20", *ros]]
-    return [subprocess.Popen(c, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-            for c in cmds]
+    return [node_process(c, logs / f"{ns.replace('/', '_')}_{k}.log")
+            for k, c in enumerate(cmds)]
 
 
 class Probe(Node):
@@ -60,8 +60,8 @@ class Probe(Node):
             self.status.setdefault(s.name, set()).update(round(float(r)) for r in rpm)
 
 
-def test_two_twins_in_two_namespaces_do_not_cross():
-    procs = [p for ns, (bag, _rpm) in MACHINES.items() for p in start(ns, bag)]
+def test_two_twins_in_two_namespaces_do_not_cross(tmp_path):
+    procs = [p for ns, (bag, _rpm) in MACHINES.items() for p in start(ns, bag, tmp_path)]
     try:
         with ros_context():
             probe = Probe()
@@ -77,11 +77,9 @@ def test_two_twins_in_two_namespaces_do_not_cross():
                                              - SIM_RPM[ns]) < 8 for ns in MACHINES), 60,
                     "each sim at its own speed")
             for p in procs:
-                assert p.poll() is None, p.communicate()[1][-2000:]
+                assert p.poll() is None, p.log.read_text()[-2000:]
     finally:
-        for p in procs:
-            p.terminate()
-        errs = [p.communicate(timeout=20)[1] for p in procs]
+        errs = stopped(procs)
     assert all(p.returncode == 0 for p in procs), [e[-1500:] for e in errs]
     assert not probe.errors[""] and not probe.cycles[""], "something published in the root"
     for ns, (_bag, rpm) in MACHINES.items():

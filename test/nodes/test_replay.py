@@ -1,6 +1,7 @@
 """A recording written in the test, replayed by bag_player (a real process) into the comparator."""
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -43,7 +44,7 @@ def offline(bag: Path, twins: TwinCache):
             for t0, t1 in complete_cycles(rec.t, rec.tacho)]
 
 
-def test_replay_gives_offline_errors(recording):
+def test_replay_gives_offline_errors(recording, capfd):
     with ros_context():
         comp = ComparatorNode(parameter_overrides=reliable_sensors())
         expected = offline(recording, TwinCache(comp.machine))
@@ -62,6 +63,8 @@ def test_replay_gives_offline_errors(recording):
         assert g.peak_error == pytest.approx(e.peak_error, rel=1e-12)
         np.testing.assert_allclose(g.residual, e.residual, rtol=1e-12, atol=1e-9)
     assert all(g.nrmse < 0.05 for g in got)  # the nominal twin explains a nominal machine
+    said = re.findall(r"\[ked_comparator\]: cycle \d+: ", capfd.readouterr().err)
+    assert 1 <= len(said) < len(got)  # a line a second at most, not one a cycle (10 s at 600 rpm)
 
 
 def test_rate_4_drops_nothing(recording):
