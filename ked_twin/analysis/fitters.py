@@ -158,9 +158,13 @@ def coordinate(ev: FitView, target: np.ndarray, name: str, params: dict[str, flo
     return p
 
 
+SCALAR_FINE = 9  # points of a linear drift's fine grid over the coarse grid's best bracket
+
+
 def fit_scalar(ev: FitView, target: np.ndarray, name: str, log: bool = True,
                n_grid: int = 8) -> dict[str, float]:
-    """A drifted parameter of the machine: a grid over its range, then a bounded search."""
+    """A drifted parameter of the machine: a grid over its range, then, over the best point's
+    bracket, a bounded search (log) or a smoothed fine grid (_smoothed_minimum, linear)."""
     (pname, (lo, hi)), = bounds(name).items()
     lo_g = max(lo, 1e-5) if log else lo
 
@@ -171,15 +175,35 @@ def fit_scalar(ev: FitView, target: np.ndarray, name: str, log: bool = True,
     costs = [cost(v) for v in grid]
     i = int(np.argmin(costs))
     a, b = grid[max(i - 1, 0)], grid[min(i + 1, n_grid - 1)]
-    if log:
-        r = minimize_scalar(lambda u: cost(math.exp(u)), bounds=(math.log(a), math.log(b)),
-                            method="bounded", options={"xatol": 1e-3, "maxiter": 14})
-        v = math.exp(r.x)
-    else:
-        r = minimize_scalar(cost, bounds=(a, b), method="bounded",
-                            options={"xatol": 1e-3 * (hi - lo), "maxiter": 14})
-        v = r.x
+    if not log:
+        return {pname: _smoothed_minimum(ev, target, name, pname, a, b)}
+    r = minimize_scalar(lambda u: cost(math.exp(u)), bounds=(math.log(a), math.log(b)),
+                        method="bounded", options={"xatol": 1e-3, "maxiter": 14})
+    v = math.exp(r.x)
     return {pname: float(v if cost(v) <= costs[i] else grid[i])}
+
+
+def _smoothed_minimum(ev: FitView, target: np.ndarray, name: str, pname: str, a: float,
+                      b: float) -> float:
+    """The parameter in [a, b] whose response, smoothed over a fine grid, fits best.
+
+    Every solve carries the shooting's jitter (cycles repeat to ~0.1 %), near the optimum as
+    large as what is left: at 334.5 rpm a friction's sse jumped by half between steps of
+    0.05 N m, and a bounded search took a dip at Mf2 2.77 for the valley of the truth's 2.18.
+    The fine grid's responses are fitted, sample by sample, by a quadratic in the parameter
+    (which averages the jitter out); the answer is kept unless its own solve fits worse than
+    the fine grid's best point by more than that jitter. Over a log drift's bracket (x5 in J2,
+    g3) the response is far from quadratic: there the bounded search stays."""
+    vs = np.linspace(a, b, SCALAR_FINE)
+    preds = np.array([ev.predict(Effect(name, {pname: float(v)})) for v in vs])
+    fine = np.sum((preds - target) ** 2, axis=1)
+    x = (vs - a) / max(b - a, 1e-300)
+    coef = np.polynomial.polynomial.polyfit(x, preds, 2)  # (3, samples): one quadratic each
+    dense = np.linspace(0.0, 1.0, 401)
+    smooth = np.polynomial.polynomial.polyval(dense, coef).T
+    v = float(a + dense[int(np.argmin(np.sum((smooth - target) ** 2, axis=1)))] * (b - a))
+    k = int(np.argmin(fine))
+    return v if sse(ev, target, name, {pname: v}) <= 2.0 * fine[k] else float(vs[k])
 
 
 def _phase_pair(ev, target, make, probe: float, size_hi: float) -> tuple[float, float, float]:

@@ -1,0 +1,35 @@
+"""The fitters' searches on synthetic views (no model run): what each does with a cost the
+shooting's jitter makes rough."""
+
+import numpy as np
+import pytest
+
+from ked_twin.analysis.fitters import fit_scalar
+from ked_twin.model.effects import Effect
+
+
+class _JitteryView:
+    """A response linear in the effect's one parameter, plus a jitter that changes with every
+    parameter value (as a solve's repeat does), seeded from the value itself."""
+
+    def __init__(self, pname: str, n: int = 240, jitter: float = 0.2, seed: int = 0):
+        self.pname, self.jitter, self.seed = pname, jitter, seed
+        self.shape = np.sin(np.linspace(0.0, 6.0 * np.pi, n, endpoint=False)) * np.sqrt(2.0)
+        self.nominal = np.zeros(n)
+
+    def predict(self, effect: Effect) -> np.ndarray:
+        v = effect.parameters[self.pname]
+        rng = np.random.default_rng([self.seed, round(v * 1e9) % 2**32])
+        return v * self.shape + self.jitter * rng.standard_normal(self.shape.size)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_a_drift_is_fitted_to_the_valley_not_to_a_jitter_dip(seed):
+    """At 334.5 rpm a friction's sse jumped by half between Mf2 steps of 0.05 N m (each solve
+    repeats to ~0.1 %, as large as what is left near the optimum), and a bounded search took a
+    dip at 2.77 for the valley of the truth's 2.18: the fit smooths the fine grid's responses."""
+    view = _JitteryView("Mf2", seed=seed)
+    truth = 2.18
+    target = truth * view.shape
+    got = fit_scalar(view, target, "friction_increase", log=False)["Mf2"]
+    assert abs(got - truth) < 0.03, got
