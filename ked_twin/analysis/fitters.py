@@ -164,7 +164,9 @@ SCALAR_FINE = 9  # points of a linear drift's fine grid over the coarse grid's b
 def fit_scalar(ev: FitView, target: np.ndarray, name: str, log: bool = True,
                n_grid: int = 8) -> dict[str, float]:
     """A drifted parameter of the machine: a grid over its range, then, over the best point's
-    bracket, a bounded search (log) or a smoothed fine grid (_smoothed_minimum, linear)."""
+    bracket, a bounded search (log) or a smoothed fine grid (_smoothed_minimum, linear), and
+    another over a quarter of the bracket round its answer, where the response is nearer a
+    quadratic (at 334.5 rpm Mf2 2.31 after the first, 2.17 after the second, the truth 2.18)."""
     (pname, (lo, hi)), = bounds(name).items()
     lo_g = max(lo, 1e-5) if log else lo
 
@@ -176,7 +178,9 @@ def fit_scalar(ev: FitView, target: np.ndarray, name: str, log: bool = True,
     i = int(np.argmin(costs))
     a, b = grid[max(i - 1, 0)], grid[min(i + 1, n_grid - 1)]
     if not log:
-        return {pname: _smoothed_minimum(ev, target, name, pname, a, b)}
+        v = _smoothed_minimum(ev, target, name, pname, a, b)
+        w = 0.25 * (b - a)
+        return {pname: _smoothed_minimum(ev, target, name, pname, max(v - w, lo), min(v + w, hi))}
     r = minimize_scalar(lambda u: cost(math.exp(u)), bounds=(math.log(a), math.log(b)),
                         method="bounded", options={"xatol": 1e-3, "maxiter": 14})
     v = math.exp(r.x)

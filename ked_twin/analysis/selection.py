@@ -863,18 +863,59 @@ def _box(name: str, key: str, value: float) -> float:
     return SHAKE_BOX * max(abs(value), 1e-3 * (spec.hi - spec.lo))
 
 
+def _step(v: float, lo: float, hi: float) -> float:
+    """A parameter's finite-difference step: 2 % of it, at least 0.2 % of its range."""
+    return max(abs(v) * 0.02, (hi - lo) * 2e-3)
+
+
 def sensitivity(exps: list[Experiment], effects: Effects) -> np.ndarray:
     """d(model)/d(parameter) of the effects' free parameters (_pack's order), by central
     differences: columns on the experiments' stacked, scaled grid (_model)."""
     x0, lo, hi = _pack(effects)
     cols = []
     for i, v in enumerate(x0):
-        h = max(abs(v) * 0.02, (hi[i] - lo[i]) * 2e-3)
+        h = _step(v, lo[i], hi[i])
         xp, xm = list(x0), list(x0)
         xp[i], xm[i] = v + h, v - h
         cols.append((_model(exps, _unpack(effects, xp)) - _model(exps, _unpack(effects, xm)))
                     / (2 * h))
     return np.column_stack(cols)
+
+
+JITTER_STEPS = (-3, -2, -1, 0, 1, 2, 3)  # x _step: where a drift's response is sampled
+
+
+def jitter(exps: list[Experiment], effects: Effects) -> np.ndarray:
+    """Per free parameter (_pack's order), how far the solves' own jitter moves it: for a
+    drift of the machine (fx.DRIFTS, a response smooth in its one parameter), the model over
+    JITTER_STEPS about the optimum, fitted sample by sample by a quadratic in it; the rms of
+    what is left, projected on the response's slope there. Each solve stops once its cycles
+    repeat (~0.1 %), a little off the true orbit, differently for each parameter value: where a
+    drift shows little (a friction at 0.03 NRMSE) that is the valley's roughness, which no
+    noise shows (at 334.5 rpm the noise gave Mf2 0.006 N m, the jitter about 0.015, the fit
+    0.01 off). 0 for the others (a load's edges have their spans)."""
+    x0, lo, hi = _pack(effects)
+    out = np.zeros(len(x0))
+    i = 0
+    for e in effects:
+        for k in _free(e):
+            if fx.DRIFTS.get(e.name) == k:
+                h = _step(x0[i], lo[i], hi[i])
+                xs = np.clip(x0[i] + h * np.array(JITTER_STEPS), lo[i], hi[i])
+                preds = []
+                for v in xs:
+                    x = list(x0)
+                    x[i] = float(v)
+                    preds.append(_model(exps, _unpack(effects, x)))
+                u = (xs - x0[i]) / h
+                coef = np.polynomial.polynomial.polyfit(u, np.array(preds), 2)
+                left = np.array(preds) - np.polynomial.polynomial.polyval(u, coef).T
+                slope = coef[1]  # d(response)/du at the optimum
+                ss = float(slope @ slope)
+                if ss > 0.0:
+                    out[i] = h * math.sqrt(float(np.mean((left @ slope / ss) ** 2)))
+            i += 1
+    return out
 
 
 # an sse rise a parameter of fitters.SPANS (a load's edge) must cause to count as resolved:
@@ -888,7 +929,8 @@ def uncertainties(exps: list[Experiment], effects: Effects) -> list[dict[str, fl
     the optimum, s^2 the fit residual's mean square, inflated by the residual's correlation
     length (neighbouring grid points are not independent); in quadrature with how far the
     parameters move where the truth is the twin at twice its integration steps (pinv(J) of
-    that answer's change), a floor under the model's own form error that no noise shows."""
+    that answer's change), a floor under the model's own form error that no noise shows, and
+    with the solves' own jitter (jitter(): a drift that shows little)."""
     out: list[dict[str, float]] = []
     if not effects:
         return out
@@ -902,7 +944,7 @@ def uncertainties(exps: list[Experiment], effects: Effects) -> list[dict[str, fl
     try:
         cov = s2 * L * np.linalg.pinv(J.T @ J)
         moved = np.linalg.pinv(J) @ (fine - base)
-        u = np.sqrt(np.clip(np.diag(cov), 0, None) + moved**2)
+        u = np.sqrt(np.clip(np.diag(cov), 0, None) + moved**2 + jitter(exps, effects)**2)
     except np.linalg.LinAlgError:
         u = np.full(len(x0), math.nan)
     i = 0

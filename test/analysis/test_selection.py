@@ -90,6 +90,33 @@ def test_an_unbalance_uncertainty_covers_the_twins_own_step():
     assert u["torque"] > 2 * noise, (u, moved)
 
 
+def test_a_friction_that_shows_little_is_fitted_in_its_valley_with_the_solves_jitter():
+    """A friction increase at 334.5 rpm shows at 0.031 NRMSE, twice the model's floor: its
+    cost is rough with the solves' own jitter (the sse jumps by half between Mf2 steps of
+    0.05 N m), and a bounded search took a dip at 2.77 for the truth's 2.18 (35 % of the
+    drift), 86 uncertainties away on the noise alone. The drift is fitted on smoothed fine
+    grids, and its uncertainty holds the jitter (selection.jitter)."""
+    from ked_twin.analysis.pipeline import analyse
+    from ked_twin.analysis.selection import jitter
+    from ked_twin.model.effects import NAMES
+
+    from .effect_cases import draw_case
+
+    rng = np.random.default_rng(3 * 100 + NAMES.index("friction_increase"))  # the rates' seed 3
+    effect, rpm = draw_case("friction_increase", rng)
+    p = simulate(PlantConfig(rpm=rpm, cycles=10, noise_rel=0.003,
+                             seed=int(rng.integers(1_000_000))), [effect])
+    a = analyse([(make_recording(p.t, p.a_t, p.tacho, "plant"), "plant")], nominal(),
+                progress=lambda _s: None)
+    (e,), (u,) = a.selection.effects, a.selection.uncertainty
+    truth = effect.parameters["Mf2"]
+    assert e.name == "friction_increase", a.selection.effects
+    assert abs(e.parameters["Mf2"] - truth) < 0.1 * (truth - nominal().Mf2), (e, truth)
+    assert abs(e.parameters["Mf2"] - truth) < 2.0 * u["Mf2"], (e, truth, u)
+    (jit,) = jitter(a.experiments, (e,))
+    assert jit > 0.5 * u["Mf2"], (jit, u)  # most of it: the noise alone gave 0.007
+
+
 def test_shake_reaches_the_hole_beside_a_stopped_pair():
     """A play and the unbalance that rattles it: the cost has narrow holes, and a pair 1 % off
     in g3, 4 % in torque and 0.03 rad in phase sits on the hole's rim (the shared recordings'
