@@ -93,7 +93,6 @@ def ros_context():
         rclpy.try_shutdown()
 
 
-
 def node_process(cmd: list[str], log: Path) -> subprocess.Popen:
     """A node started as `ros2 run` would, its stderr to the file `log` (a pipe nobody reads
     until the end fills at 64 KB, some minutes of a comparator's log, and blocks the node),
@@ -119,7 +118,11 @@ def stopped(procs: list[subprocess.Popen], timeout: float = 20.0) -> list[str]:
             p.wait(timeout=max(0.1, deadline - time.monotonic()))
         except subprocess.TimeoutExpired:
             p.send_signal(signal.SIGABRT)
-            p.wait(timeout=10)
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:  # stuck below Python: no stack to show
+                p.kill()
+                p.wait()
             hung.append(p)
     logs = [p.log.read_text(errors="replace") for p in procs]
     assert not hung, "\n\n".join(
