@@ -896,25 +896,19 @@ def jitter(exps: list[Experiment], effects: Effects) -> np.ndarray:
     0.01 off). 0 for the others (a load's edges have their spans)."""
     x0, lo, hi = _pack(effects)
     out = np.zeros(len(x0))
-    i = 0
-    for e in effects:
-        for k in _free(e):
-            if fx.DRIFTS.get(e.name) == k:
-                h = _step(x0[i], lo[i], hi[i])
-                xs = np.clip(x0[i] + h * np.array(JITTER_STEPS), lo[i], hi[i])
-                preds = []
-                for v in xs:
-                    x = list(x0)
-                    x[i] = float(v)
-                    preds.append(_model(exps, _unpack(effects, x)))
-                u = (xs - x0[i]) / h
-                coef = np.polynomial.polynomial.polyfit(u, np.array(preds), 2)
-                left = np.array(preds) - np.polynomial.polynomial.polyval(u, coef).T
-                slope = coef[1]  # d(response)/du at the optimum
-                ss = float(slope @ slope)
-                if ss > 0.0:
-                    out[i] = h * math.sqrt(float(np.mean((left @ slope / ss) ** 2)))
-            i += 1
+    drifts = [fx.DRIFTS.get(e.name) == k for e in effects for k in _free(e)]
+    for i in np.flatnonzero(drifts):
+        h = _step(x0[i], lo[i], hi[i])
+        xs = np.clip(x0[i] + h * np.array(JITTER_STEPS), lo[i], hi[i])
+        preds = np.array([_model(exps, _unpack(effects, [*x0[:i], float(v), *x0[i + 1:]]))
+                          for v in xs])
+        u = (xs - x0[i]) / h
+        coef = np.polynomial.polynomial.polyfit(u, preds, 2)
+        left = preds - np.polynomial.polynomial.polyval(u, coef).T
+        slope = coef[1]  # d(response)/du at the optimum
+        ss = float(slope @ slope)
+        if ss > 0.0:
+            out[i] = h * math.sqrt(float(np.mean((left @ slope / ss) ** 2)))
     return out
 
 

@@ -113,7 +113,7 @@ def stopped(procs: list[subprocess.Popen], timeout: float = 20.0) -> list[str]:
             p.terminate()
     deadline = time.monotonic() + timeout
     hung = []
-    for p in procs:
+    for k, p in enumerate(procs):
         try:
             p.wait(timeout=max(0.1, deadline - time.monotonic()))
         except subprocess.TimeoutExpired:
@@ -123,9 +123,9 @@ def stopped(procs: list[subprocess.Popen], timeout: float = 20.0) -> list[str]:
             except subprocess.TimeoutExpired:  # stuck below Python: no stack to show
                 p.kill()
                 p.wait()
-            hung.append(p)
+            hung.append(k)
     logs = [p.log.read_text(errors="replace") for p in procs]
     assert not hung, "\n\n".join(
-        f"{' '.join(map(str, p.args[1:3]))} did not exit {timeout:g} s after SIGTERM; at "
-        f"SIGABRT:\n{logs[procs.index(p)][-6000:]}" for p in hung)
+        f"{' '.join(map(str, procs[k].args[1:3]))} did not exit {timeout:g} s after SIGTERM; "
+        f"at SIGABRT:\n{logs[k][-6000:]}" for k in hung)
     return logs
