@@ -287,6 +287,40 @@ def _in_race(c: Candidate, best: float, floor2: float) -> bool:
     return not (best**2 < STOP * floor2 and c.select_nrmse**2 > RACE_BEHIND * best**2)
 
 
+JOINT_TOP = 4  # a later round's best candidates refined jointly with the effects taken
+
+
+def _joint_refits(exps: list[Experiment], fits: list[Candidate], say: Callable[[str], None],
+                  workers: int) -> list[Candidate]:
+    """A later round's best JOINT_TOP real candidates, each with every continuous parameter
+    refined jointly with the effects taken (the nuisance underneath as it is), kept where the
+    fit cycles agree, best first. Fitted alone, the first effect took part of the second's
+    share, and the second fitted on top of it was judged short (396.4 rpm, an unbalance under
+    a meshing error: its torque 19 % low, and the meshing then removed 62 % of what was left,
+    needing 75; under a cam bump, a friction took Mf2 1.4 for 3.5 and a load was named)."""
+    top = [c for c in fits if c.error is None and c.name not in fx.NUISANCE][:JOINT_TOP]
+
+    def one(c: Candidate) -> Candidate:
+        t0, e0 = time.perf_counter(), runs_here()
+        nuis = tuple(e for e in c.base if e.name in fx.NUISANCE)
+        model = (*nuis, *joint_refine(exps, real_of(c.model), nuis, check=False,
+                                      polished=False))
+        err = _fit_err(exps, model)
+        if err >= c.fit_nrmse:
+            return c
+        j = Candidate(c.name, model[-1].parameters, model[:-1], fit_nrmse=err,
+                      select_nrmse=pooled(exps, "select", model, weighted=True)[0],
+                      seconds=c.seconds + time.perf_counter() - t0,
+                      evals=c.evals + runs_here() - e0, skipped=c.skipped)
+        say(f"  {_names(real_of(j.model))} refined jointly: select nrmse {j.select_nrmse:.4f}"
+            f"  {' '.join(_fmt(e.parameters) for e in real_of(j.model))}")
+        return j
+
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        joint = {id(c): j for c, j in zip(top, pool.map(one, top), strict=True)}
+    return sorted((joint.get(id(c), c) for c in fits), key=lambda c: c.select_nrmse)
+
+
 def _after(first: Candidate, full: Candidate) -> Candidate:
     """The full fit, with the first pass's seconds and model runs added (its solves are reused
     from the evaluator's cache)."""
@@ -351,6 +385,8 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
         else:
             pair = None
             fits = _fit_all(exps, names, chosen, say, workers, floor2)
+            if chosen:
+                fits = _joint_refits(exps, fits, say, workers)
             if not chosen and "tacho_offset" in candidates:
                 fits = _offset_refits(exps, fits, say, workers, floor2)
                 fits = _offset_undone(exps, fits, names, say, workers, floor2)

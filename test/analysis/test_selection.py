@@ -376,3 +376,33 @@ def test_a_rescan_alone_leaves_a_model_without_one_real_effect_as_it_is():
     assert _rescan_alone(exps, two) == two
     (out,) = _rescan_alone(exps, (Effect("rocker_unbalance", {"torque": 0.98, "phase": 1.5}),))
     assert abs(out.parameters["torque"] - 0.7) < 0.05, out
+
+
+def test_a_later_rounds_candidate_is_refined_jointly_with_the_effect_taken():
+    """An unbalance with a meshing error: fitted alone, the unbalance takes part of the
+    meshing's share, and the meshing fitted on top of it is judged on what that leaves (at
+    396.4 rpm the torque 19 % low, and the meshing removed 62 % of the rest where it needed 75:
+    only the unbalance was named). Here both sizes start 20 % low: refined jointly, both move to
+    the truth's and the select cycles agree; a candidate it cannot improve is kept as it was."""
+    from ked_twin.analysis.selection import Candidate, _fit_err, _joint_refits
+
+    unb = {"torque": 1.2, "phase": 6.17}
+    mesh = {"amplitude": 0.00093, "teeth": 24, "element": 4}
+    rec = simulate(PlantConfig(rpm=300.0, cycles=6, seed=23, noise_rel=0.003),
+                   [{"name": "belt_meshing", "parameters": mesh},
+                    {"name": "rocker_unbalance", "parameters": unb}])
+    exps = _experiments(rec)
+    under = (Effect("rocker_unbalance", {"torque": 0.8 * unb["torque"], "phase": unb["phase"]}),)
+    lone = Candidate("belt_meshing", {**mesh, "amplitude": 0.8 * mesh["amplitude"]}, under)
+    lone.fit_nrmse = _fit_err(exps, lone.model)
+    lone.select_nrmse = pooled(exps, "select", lone.model, weighted=True)[0]
+    said: list[str] = []
+    (joint,) = _joint_refits(exps, [lone], said.append, workers=2)
+    assert joint.base[0].name == "rocker_unbalance" and joint.name == "belt_meshing"
+    t = joint.base[0].parameters["torque"]
+    assert abs(t - unb["torque"]) < 0.5 * abs(0.8 * unb["torque"] - unb["torque"]), joint
+    assert abs(joint.parameters["amplitude"] - mesh["amplitude"]) < 0.1 * mesh["amplitude"]
+    assert joint.select_nrmse < lone.select_nrmse and joint.fit_nrmse < lone.fit_nrmse
+    assert joint.evals > 0 and said and "refined jointly" in said[0]
+    (again,) = _joint_refits(exps, [joint], said.append, workers=2)
+    assert again.fit_nrmse <= joint.fit_nrmse
