@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import faulthandler
 import hashlib
 import math
 import os
@@ -13,7 +14,8 @@ import stat
 import sys
 import tempfile
 import textwrap
-from collections.abc import Callable, Iterable, Sequence
+import threading
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 
 import rclpy
@@ -43,6 +45,7 @@ except ImportError:  # pragma: no cover - another rclpy layout
 from ..model.machine import ConfigError, Machine, load_machine
 
 SPIN_WAIT_S = 0.25  # s, the longest a node waits before it rechecks for shutdown
+CLEANUP_S = 10.0    # s, the longest the middleware's clean-up may take once a node stops
 ANNOUNCE_PERIOD_NS = 250_000_000  # a participant's announcement period (Fast DDS's is 3 s)
 FAST_DDS_PROFILE = f"""<?xml version="1.0" encoding="UTF-8" ?>
 <!-- ked_twin: announce the participant every 0.25 s (Fast DDS: 3 s); see _cli.fast_discovery -->
@@ -236,12 +239,42 @@ def run_node(make: Callable[[argparse.Namespace], Node], parser: argparse.Argume
         stop.executor = None
         if node is not None:
             code = getattr(node, "exit_code", code) or code
-            node.destroy_node()
-        rclpy.try_shutdown()
+            finish = getattr(node, "finish", None)
+            if callable(finish):  # the node's own data first, however long that takes
+                finish()
+        with bounded_cleanup(parser.prog, code):
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
         # a late signal must not kill the interpreter while it exits (it would restore SIG_DFL)
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, signal.SIG_IGN)
     return code
+
+
+@contextlib.contextmanager
+def bounded_cleanup(prog: str, code: int, seconds: float = CLEANUP_S) -> Iterator[None]:
+    """Within: the middleware's clean-up (destroy_node, shutdown), given `seconds`. A DDS
+    participant's teardown can deadlock while other processes start and stop beside it
+    (eProsima/Fast-DDS#6193; here a param_node once sat in rclpy's destroy_node 20 s after
+    SIGTERM): then the process says so and exits with `code`, as nothing of the node's is left
+    to lose. Where the hang holds the GIL, faulthandler's own thread dumps the stacks and
+    exits with status 1 a little later."""
+    def give_up() -> None:
+        print(f"{prog}: the middleware's clean-up did not end within {seconds:g} s of the "
+              "stop (a DDS teardown deadlock); exiting without it", file=sys.stderr,
+              flush=True)
+        os._exit(code)
+
+    timer = threading.Timer(seconds, give_up)
+    timer.daemon = True
+    timer.start()
+    faulthandler.dump_traceback_later(seconds + 5.0, exit=True)
+    try:
+        yield
+    finally:
+        timer.cancel()
+        faulthandler.cancel_dump_traceback_later()
 
 
 def ros_args_error(e: Exception) -> str:

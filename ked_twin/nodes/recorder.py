@@ -35,6 +35,7 @@ class RecorderNode(Node):
         plugin = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}[storage]
         self.writer = Writer(path, version=9, storage_plugin=plugin)
         self.writer.open()
+        self._closed = False
         self.count = 0
         self.counts: dict[str, int] = {}  # per topic, as written
         for topic, typ in topics.items():
@@ -51,9 +52,16 @@ class RecorderNode(Node):
         self.count += 1
         self.counts[conn.topic] = self.counts.get(conn.topic, 0) + 1
 
+    def finish(self) -> None:
+        """Close the bag (once): run_node calls this before the middleware's clean-up, which
+        it bounds in time (_cli.bounded_cleanup)."""
+        if not self._closed:
+            self._closed = True
+            self.writer.close()
+            stamp_distro(self.writer.path)
+
     def destroy_node(self) -> None:
-        self.writer.close()
-        stamp_distro(self.writer.path)
+        self.finish()
         super().destroy_node()
 
 
