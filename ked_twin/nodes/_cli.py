@@ -205,6 +205,7 @@ def run_node(make: Callable[[argparse.Namespace], Node], parser: argparse.Argume
         print(f"{parser.prog}: {ros_args_error(e)}", file=sys.stderr)
         return 2
     node = None
+    executor = None
     code = 0
     try:
         node = make(ns)
@@ -238,6 +239,8 @@ def run_node(make: Callable[[argparse.Namespace], Node], parser: argparse.Argume
     finally:
         stop.executor = None
         if node is not None:
+            if executor is not None:  # as rclpy.spin ends: its wait set no longer holds the node
+                executor.remove_node(node)
             code = getattr(node, "exit_code", code) or code
             finish = getattr(node, "finish", None)
             if callable(finish):  # the node's own data first, however long that takes
