@@ -297,7 +297,7 @@ def _joint_refits(exps: list[Experiment], fits: list[Candidate], say: Callable[[
     fit cycles agree, best first. Fitted alone, the first effect took part of the second's
     share, and the second fitted on top of it was judged short (396.4 rpm, an unbalance under
     a meshing error: its torque 19 % low, and the meshing then removed 62 % of what was left,
-    needing 75; under a cam bump, a friction took Mf2 1.4 for 3.5 and a load was named)."""
+    needing 75)."""
     top = [c for c in fits if c.error is None and c.name not in fx.NUISANCE][:JOINT_TOP]
 
     def one(c: Candidate) -> Candidate:
