@@ -149,6 +149,31 @@ def compare_cycle(t: np.ndarray, ddgamma5: np.ndarray, t0: float, t1: float, twi
                            measured=meas, twin=tw, residual=res)
 
 
+def train_rpm(cycles: list[tuple[float, float]]) -> float:
+    """The speed (rpm) of the pulse train the cycles (t0, t1) at one speed bound: the slope of
+    a least-squares line through its pulse instants against their count (cycles left out in
+    between counted in by their length). Under a trigger's jitter, independent from pulse to
+    pulse, this is the least-variance speed: over 10 cycles its error is about a tenth of the
+    median cycle's, which at 396.4 rpm under 5 us of jitter was 0.005 rpm, enough to move the
+    twin across a transition of its response (4 % of the cycle, a speed ripple named for it)."""
+    lengths = np.array([b - a for a, b in cycles])
+    med = float(np.median(lengths))
+    if len(cycles) < 2:
+        return 60.0 / med
+    ks, ts, k = [0.0], [cycles[0][0]], 0.0
+    for i, (a, b) in enumerate(cycles):
+        if i:
+            k += round((a - cycles[i - 1][1]) / med)
+            if a != ts[-1]:
+                ks.append(k)
+                ts.append(a)
+        k += 1.0
+        ks.append(k)
+        ts.append(b)
+    slope = float(np.polyfit(np.array(ks), np.array(ts), 1)[0])
+    return 60.0 / slope if slope > 0.0 else 60.0 / med
+
+
 def complete_cycles(t: np.ndarray, tacho: np.ndarray) -> list[tuple[float, float]]:
     """(t0, t1) of every pulse pair whose cycle the samples cover entirely."""
     if t.size == 0:
