@@ -4,8 +4,9 @@ The low modes are almost undamped and the belt backlash is nonsmooth, so at some
 machine has more than one steady response (MODEL.md): which one a run lands on depends on where
 it starts. A real machine sits on one of them; `find_branches` collects the distinct ones
 reached from the rigid kinematic state (shooting after a short warm-up, and a long transient
-as a machine run up from rest), from perturbed and high-amplitude states, and from the steady
-states of neighbouring speeds (continuation). Angles rad, speeds rpm, accelerations rad/s^2.
+as a machine run up from rest), from perturbed and high-amplitude states, from the steady
+states of neighbouring speeds (continuation), and from the best of those with each belt moved
+onto its other flanks. Angles rad, speeds rpm, accelerations rad/s^2.
 """
 
 from __future__ import annotations
@@ -82,6 +83,28 @@ def transient(m: Machine, rpm: float, x: np.ndarray | None = None, seconds: floa
     return x
 
 
+FLANK_SHIFT = 2.5  # backlashes a belt's start is moved by to land on its other flank
+
+
+def flank_starts(m: Machine, x: np.ndarray) -> list[tuple[str, np.ndarray]]:
+    """Starts from the cycle-start state x with one belt element's stretch moved by
+    FLANK_SHIFT of its backlash either way: a belt can
+    run on either flank, and which one a machine settles on depends on how it was run up. At
+    396.4 rpm with an unbalance and a meshing error the plant's run-up puts belt 1 two
+    backlashes from where shooting from the rigid state and every transient put it, on a
+    response 4 % apart (element 1 moved by 2 or 3 backlashes reaches it; by 1 it does not)."""
+    out = []
+    # the coordinates moved: alpha1 for element 1, alpha2 for 2, gamma4 with gamma5 for 4
+    for el, gap, moved in ((1, m.g1, [0]), (2, m.g2, [1]), (4, m.g4, [3, 4])):
+        if gap <= 0.0:
+            continue
+        for sign in (-1.0, 1.0):
+            y = np.array(x, dtype=float)
+            y[moved] += sign * FLANK_SHIFT * gap
+            out.append((f"belt {el} moved {sign * FLANK_SHIFT:+g} backlashes", y))
+    return out
+
+
 def _at_speed(p: np.ndarray, rpm: float, m: Machine) -> np.ndarray:
     """Packed parameters at another speed: the drive's speed changes, and the friction law with
     it where that speed is on the other side of dynamics.creep_scale's line."""
@@ -126,12 +149,14 @@ def find_branches(m: Machine, rpm: float, p: np.ndarray | None = None,
                   tab: np.ndarray | None = None, seed: int = 0,
                   neighbours: tuple[float, ...] | None = None,
                   check_cycles: int = 6, spp: float = STEPS_PER_PERIOD,
-                  workers: int = 1) -> list[Branch]:
+                  workers: int = 1, flanks_of: np.ndarray | None = None) -> list[Branch]:
     """The distinct steady responses of machine m at rpm, periodic ones first, then by change.
 
     spp: integration steps per period of the highest mode (integrate.STEPS_PER_PERIOD).
     workers: threads the starts are solved on (the kernels release the GIL); the branches
-    and their order are the same for any number."""
+    and their order are the same for any number. Each belt is also started on its other
+    flanks (flank_starts): of the state flanks_of where given (a fit's settled state), else of
+    the best response the other starts found."""
     if neighbours is None:
         neighbours = (rpm - 15.0, rpm + 15.0)
 
@@ -139,21 +164,36 @@ def find_branches(m: Machine, rpm: float, p: np.ndarray | None = None,
         return [Branch(steady_state(m, rpm, p=p, tab=tab, x0=x, check_cycles=check_cycles,
                                     steps_per_period=spp), origin) for origin, x in job()]
 
+    def solve_all(jobs) -> list[Branch]:
+        if workers > 1:
+            with ThreadPoolExecutor(max_workers=workers) as pool:
+                return [b for bs in pool.map(solve, jobs) for b in bs]
+        return [b for j in jobs for b in solve(j)]
+
     jobs = _start_jobs(m, rpm, p, tab, seed, neighbours, spp)
-    if workers > 1:
-        with ThreadPoolExecutor(max_workers=workers) as pool:
-            solved = list(pool.map(solve, jobs))
-    else:
-        solved = [solve(j) for j in jobs]
-    found: list[Branch] = []
-    for b in (b for bs in solved for b in bs):
+    if flanks_of is not None:
+        jobs += _flank_jobs(m, flanks_of)
+    found = _distinct([], solve_all(jobs))
+    if flanks_of is None:  # the belts of the best response found, each on its other flanks
+        found = _distinct(found, solve_all(_flank_jobs(m, found[0].x0)))
+    return found
+
+
+def _flank_jobs(m: Machine, x: np.ndarray) -> list[Callable[[], Iterator[tuple[str, np.ndarray]]]]:
+    return [partial(iter, [start]) for start in flank_starts(m, x)]
+
+
+def _distinct(found: list[Branch], new: list[Branch]) -> list[Branch]:
+    """found with the responses of new that differ from every one in it, periodic first, then
+    by change; a response reached twice keeps the solve that repeats (a shooting can stall a
+    hair off a speed where another start converges onto the same cycle)."""
+    found = list(found)
+    for b in new:
         a = b.mean_accel
         same = [k for k, o in enumerate(found) if cycle_change(a, o.mean_accel) <= SAME_BRANCH]
         if not same:
             found.append(b)
         elif b.periodic and not found[same[0]].periodic:
-            # one branch reached twice: keep the solve that repeats (a shooting can stall a
-            # hair off a speed where another start converges onto the same cycle)
             found[same[0]] = b
     found.sort(key=lambda b: (not b.periodic, b.change))
     return found

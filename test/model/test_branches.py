@@ -46,3 +46,41 @@ def test_starts_solved_side_by_side_find_the_same_branches_in_the_same_order():
     two = find_branches(nominal(), 175.0, workers=2)
     assert [b.origin for b in two] == [b.origin for b in one]
     assert all(np.array_equal(a.x0, b.x0) for a, b in zip(one, two, strict=True))
+
+
+def test_each_belt_is_started_on_its_other_flanks():
+    """flank_starts moves one belt element's coordinate (with gamma5 along for element 4) by
+    FLANK_SHIFT backlashes either way, nothing else."""
+    from ked_twin.model.branches import FLANK_SHIFT, flank_starts
+
+    m = nominal()
+    x = np.linspace(0.1, 1.0, 10)
+    starts = flank_starts(m, x)
+    assert len(starts) == 6
+    for (origin, y), (moved, gap) in zip(starts, [([0], m.g1)] * 2 + [([1], m.g2)] * 2
+                                          + [([3, 4], m.g4)] * 2, strict=True):
+        d = y - x
+        assert np.allclose(np.abs(d[moved]), FLANK_SHIFT * gap)
+        assert np.all(np.delete(d, moved) == 0.0)
+        assert origin.startswith("belt ")
+
+
+def test_a_belt_on_its_other_flank_repeats_where_no_other_start_does():
+    """At 150 rpm every start but the belts' flanks lands on a response that does not repeat
+    (3-30 % from cycle to cycle), while the plant, an independent integration of MODEL.md,
+    repeats its cycle: started with belt 2 or 4 on its other flanks, the twin repeats too and
+    meets the plant within 1 %."""
+    from ked_twin.analysis.evaluation import STEPS, align
+    from ked_twin.plant.plant import steady_cycle
+
+    rpm = 150.0
+    bs = find_branches(nominal(), rpm, spp=STEPS, workers=2)
+    periodic = [b for b in bs if b.periodic]
+    assert periodic and all(b.origin.startswith("belt ") for b in periodic)
+    assert any(not b.periodic and not b.origin.startswith("belt ") for b in bs)
+    plant = steady_cycle(rpm, [], n=720)
+    assert plant.converged
+    for b in periodic:
+        acc = align(b.steady.cycle, rpm, 0.0, 720)[0]
+        err = np.sqrt(np.mean((acc - plant.ddgamma5) ** 2)) / np.sqrt(np.mean(plant.ddgamma5**2))
+        assert err < 0.01
