@@ -105,6 +105,10 @@ class Evaluator:
         # branches are found at STEPS: at another step the branch's cycle is solved again
         self._solved: dict[tuple, tuple[np.ndarray, np.ndarray]] = (
             {(): (branch.steady.cycle, branch.x0)} if steps == STEPS else {})
+        # another steady response, found with some effects, that every model holding their
+        # kinds is solved from (rebranch): per set of kinds, (those effects, its state, origin)
+        self.rebranched: dict[frozenset[str], tuple[Effects, np.ndarray, str]] = {}
+        self._rebranch_jacs: dict[frozenset[str], np.ndarray] = {}
         self.set_offset(offset)
 
     # the branch's own cycle: the nominal of this evaluator
@@ -149,6 +153,10 @@ class Evaluator:
         search: its points are small changes of the start's machine, not of the branch's)."""
         return self._solve(effects, near)[0]
 
+    def rows_state(self, effects: Effects) -> np.ndarray:
+        """The settled cycle-start state of the machine with effects, on this branch."""
+        return self._solve(tuple(e for e in effects if e.name not in fx.MEASUREMENT))[1]
+
     def _solve(self, effects: Effects, near: Effects | None = None
                ) -> tuple[np.ndarray, np.ndarray]:
         """(steady cycle, settled cycle-start state) of the machine with effects (see rows)."""
@@ -162,10 +170,14 @@ class Evaluator:
         self.evals += 1
         _runs.n = runs_here() + 1
         m2, p, nodes = fx.apply(self.m, self.rpm, self.own + dyn)
-        x0 = self._start(near)
+        kinds = None if near is not None else self._rebranch_kinds(dyn)
+        if kinds is None:
+            x0, jac = self._start(near), self._jacobian_at(near)
+        else:
+            x0, jac = self.rebranched[kinds][1], self._rebranch_jacobian(kinds)
         ss = steady_state(m2, self.rpm, p=p, tab=nodes, x0=x0, max_newton=6,
                           check_cycles=2, steps_per_period=self.steps,
-                          jacobian=self._jacobian_at(near), newton_tol=self.newton_tol,
+                          jacobian=jac, newton_tol=self.newton_tol,
                           stall_tol=self.stall_tol)
         if ss.change > max(5e-3, 3 * self.nominal_change):
             ss = _better(ss, m2, self.rpm, p, nodes, x0, self.steps)
@@ -175,6 +187,44 @@ class Evaluator:
             self._near_jacs.clear()
         self._solved[key] = out
         return out
+
+    def rebranch(self, effects: Effects, x0: np.ndarray, origin: str) -> None:
+        """Solve every model holding the kinds of `effects` from x0 from now on: a steady
+        response of the machine with them that is not the continuation of the nominal
+        branch's (at 396.4 rpm an unbalance with a meshing error has two; from the branch the
+        solves land on the one 4 % from the machine, which a speed ripple was then fitted to)."""
+        kinds = frozenset(e.name for e in effects if e.name not in fx.MEASUREMENT)
+        self.rebranched[kinds] = (tuple(effects), np.array(x0, dtype=float), origin)
+        self._rebranch_jacs.pop(kinds, None)
+        self._solved = {(): self._solved[()]} if () in self._solved else {}
+        self._near_jacs.clear()
+        if self._finer is not None:
+            self._finer.rebranch(effects, x0, origin)
+        self.set_offset(self.offset)
+
+    def _rebranch_kinds(self, dyn: Effects) -> frozenset[str] | None:
+        """The largest set of rebranched kinds that the model dyn holds, if any."""
+        names = {e.name for e in dyn}
+        held = [k for k in self.rebranched if k <= names]
+        return max(held, key=len) if held else None
+
+    def _rebranch_jacobian(self, kinds: frozenset[str]) -> np.ndarray:
+        jac = self._rebranch_jacs.get(kinds)
+        if jac is None:
+            effects, x0, _ = self.rebranched[kinds]
+            m2, p, nodes = fx.apply(self.m, self.rpm, self.own + effects)
+            jac = self._rebranch_jacs[kinds] = cycle_jacobian(m2, self.rpm, x0, p, nodes,
+                                                              self.steps)
+        return jac
+
+    def measured(self, effects: Effects, rows: np.ndarray, offset: float | None = None
+                 ) -> np.ndarray:
+        """What the accelerometer reads / R_a on the grid from a cycle (rows of COLS) of the
+        machine with effects, through the tachometer at offset rad (default: this one's)."""
+        offset = self.offset if offset is None else offset
+        acc, g5, _ = align(rows, self.rpm, offset + _extra(effects), self.n)
+        return lowpass(fx.measure(self.own + tuple(effects), g5, acc, self.m.R_a) / self.m.R_a,
+                       self.lowpass)
 
     def _start(self, near: Effects | None) -> np.ndarray:
         """Where a solve starts: the settled state of near (solved first if need be), else the
@@ -193,6 +243,8 @@ class Evaluator:
             self._finer = Evaluator(self.m, self.rpm, self.n, branch=self.branch,
                                     branches=self.branches, offset=self.offset,
                                     lowpass=self.lowpass, steps=2 * self.steps)
+            for effects, x0, origin in self.rebranched.values():
+                self._finer.rebranch(effects, x0, origin)
         if self._finer.offset != self.offset:
             self._finer.set_offset(self.offset)
         return self._finer
@@ -244,9 +296,7 @@ class Evaluator:
 
     def predict_at(self, effects: Effects, offset: float) -> np.ndarray:
         """predict() seen from a tachometer at another offset (no cache: the offset search)."""
-        acc, g5, _ = align(self.rows(effects), self.rpm, offset + _extra(effects), self.n)
-        return lowpass(fx.measure(self.own + tuple(effects), g5, acc, self.m.R_a) / self.m.R_a,
-                       self.lowpass)
+        return self.measured(effects, self.rows(effects), offset)
 
     def column(self, effects: Effects, col: str) -> np.ndarray:
         """A column of the model's cycle (integrate.COLS) on the grid, with effects added;

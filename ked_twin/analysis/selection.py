@@ -27,8 +27,10 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.optimize import minimize_scalar
 
 from ..model import effects as fx
+from ..model.branches import find_branches
 from ..model.effects import Effect, Effects
 from .evaluation import Evaluator, Stack, View, runs_here
 from .fitters import FITTERS, OFFSET_KEY, SCREENS, SPANS, first_pass, normalized_lsq, polish
@@ -348,6 +350,13 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
     ties: dict[str, list[str]] = {}  # per effect taken: the candidates as good in its round
     floor2_0 = floor2
     while len(real_of(chosen)) < MAX_EFFECTS:
+        moved = (other_branch(exps, chosen, say, workers)
+                 if real_of(chosen) and cur**2 >= STOP * floor2 else None)
+        if moved is not None:
+            chosen = joint_refine(exps, moved)
+            cur = pooled(exps, "select", chosen, weighted=True)[0]
+            say(f"  {_names(real_of(chosen))} on that response, refined: select nrmse "
+                f"{cur:.4f}  {' '.join(_fmt(e.parameters) for e in real_of(chosen))}")
         if real_of(chosen):  # what the effects taken add to the twin's own floor
             step2 = step_floor2(exps, chosen)
             if step2 > STEP_FLOOR_MAX**2:  # another branch at twice the steps, not a step error
@@ -494,6 +503,83 @@ def prune(exps: list[Experiment], effects: Effects, floor2: float,
                 f"{cur:.4f}")
             effs = rest
     return effs
+
+
+REBRANCH_SHARE = 0.5  # another steady response with the effects is used where it leaves this
+                      # share of the fit cycles' sse at most ...
+REBRANCH_OFFSET_DEG = 1.0  # ... each seen from the tachometer correction within this of the
+                           # model's own that suits it (the correction estimated on the wrong
+                           # response is pulled: 0.38 deg at 396.3 rpm)
+
+
+def _offset_deg(effects: Effects) -> float:
+    return sum(e.parameters["deg"] for e in effects if e.name == "tacho_offset")
+
+
+def _with_offset(effects: Effects, deg: float) -> Effects:
+    return (Effect("tacho_offset", {"deg": float(deg)}),
+            *(e for e in effects if e.name != "tacho_offset"))
+
+
+def _seen_best(ev: Evaluator, effects: Effects, rows: np.ndarray, fit: np.ndarray
+               ) -> tuple[float, float]:
+    """(sse against the fit cycles, correction deg) of a cycle of the machine with effects,
+    seen from the tachometer correction within REBRANCH_OFFSET_DEG of effects' own that suits
+    it best (no model run: the tachometer only realigns the cycle)."""
+    d0 = _offset_deg(effects)
+
+    def cost(d: float) -> float:
+        return float(np.sum((fit - ev.measured(_with_offset(effects, d), rows)) ** 2))
+
+    r = minimize_scalar(cost, bounds=(d0 - REBRANCH_OFFSET_DEG, d0 + REBRANCH_OFFSET_DEG),
+                        method="bounded", options={"xatol": 1e-3})
+    c0 = cost(d0)
+    return (float(r.fun), float(r.x)) if r.fun < c0 else (c0, d0)
+
+
+def other_branch(exps: list[Experiment], effects: Effects, say: Callable[[str], None],
+                 workers: int = 2) -> Effects | None:
+    """The effects, with the tachometer correction that suits it, where the machine with them
+    has, at an experiment's speed, another steady response than the one its solves reach from
+    the nominal branch, which repeats as the recording does and leaves at most REBRANCH_SHARE
+    of the fit cycles' sse: every later solve of a model holding them then starts from it
+    (Evaluator.rebranch). None where there is none. A real machine sits on one of its
+    responses, and with an effect there can be two where the nominal has one (396.3 rpm, an
+    unbalance with a meshing error: from the branch 0.042 NRMSE from the plant, from the
+    plant's own state 0.0035; a speed ripple was named for the difference)."""
+    dyn = tuple(e for e in real_of(effects) if e.name not in fx.MEASUREMENT)
+    if not dyn:
+        return None
+    deg = None
+    for e in exps:
+        ev = e.ev
+        m2, p, nodes = fx.apply(ev.m, e.rpm, ev.own + dyn)
+        branches = find_branches(m2, e.rpm, p, nodes, spp=ev.steps, workers=workers,
+                                 flanks_of=ev.rows_state(effects))
+        cost, _ = _seen_best(ev, effects, ev.rows(effects), e.fit)
+        best = None
+        for b in branches:
+            if b.change > max(3 * e.spread, NO_REPEAT_SPREAD):
+                continue
+            c, d = _seen_best(ev, effects, b.steady.cycle, e.fit)
+            if c <= REBRANCH_SHARE * cost and (best is None or c < best[0]):
+                best = (c, b, d)
+        if best is None:
+            continue
+        c, b, d = best
+        ev.rebranch(dyn, b.x0, b.origin)
+        deg = d if deg is None else deg
+        n = e.fit.size
+        e.notes.append(f"with {_names(dyn)} the twin has {len(branches)} steady response(s) at "
+                       f"{e.rpm:.1f} rpm; used '{b.origin}' (closest to the recording), not "
+                       "the one continued from the nominal branch")
+        say(f"  {e.rpm:.1f} rpm with {_names(dyn)}: {len(branches)} steady response(s); "
+            f"'{b.origin}' is closer to the recording (fit rms {math.sqrt(c / n):.3g} against "
+            f"{math.sqrt(cost / n):.3g}, tachometer correction {d:.2f} deg): solved from there "
+            "on")
+    if deg is None:
+        return None
+    return _with_offset(effects, deg) if abs(deg - _offset_deg(effects)) > 1e-3 else effects
 
 
 def step_floor2(exps: list[Experiment], effects: Effects) -> float:

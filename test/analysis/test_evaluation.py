@@ -66,3 +66,42 @@ def test_model_runs_are_counted_per_thread_and_never_for_a_sensor_change():
     assert ev.evals == 3 and runs_here() == mine
     ev.predict(Effect("process_load", {"torque": 0.8, "from_deg": 200.0, "to_deg": 250.0}))
     assert ev.evals == 4 and runs_here() == mine + 1
+
+
+# at 396.33 rpm the machine with this unbalance and meshing error has two steady responses:
+# solves from the nominal branch reach one, the plant's run-up settles on the other
+RPM_TWO = 396.33
+TWO = (Effect("belt_meshing", {"amplitude": 9.287e-4, "teeth": 24, "element": 4}),
+       Effect("rocker_unbalance", {"torque": 1.9978, "phase": 6.1709}))
+
+
+def _nrmse(a, b):
+    return float(np.sqrt(np.mean((a - b) ** 2)) / np.sqrt(np.mean(b**2)))
+
+
+def test_a_rebranched_model_is_solved_from_the_other_response():
+    """After rebranch, the model with the effects (and any model holding their kinds) is
+    solved from the other response's state and stays on it; a model without them is not."""
+    from ked_twin.model import effects as fx
+    from ked_twin.model.branches import find_branches
+    from ked_twin.plant.plant import steady_cycle
+
+    ev = Evaluator(nominal(), RPM_TWO, 720)
+    before = ev.predict(TWO)
+    lone = ev.predict(TWO[1:])
+    m2, p, nodes = fx.apply(ev.m, RPM_TWO, TWO)
+    bs = find_branches(m2, RPM_TWO, p, nodes, spp=evaluation.STEPS, workers=2,
+                       flanks_of=ev.rows_state(TWO))
+    other = [b for b in bs if b.periodic and _nrmse(ev.measured(TWO, b.steady.cycle), before)
+             > 0.02]
+    assert other, [(b.origin, b.change) for b in bs]
+    ev.rebranch(TWO, other[0].x0, other[0].origin)
+    after = ev.predict(TWO)
+    assert _nrmse(after, ev.measured(TWO, other[0].steady.cycle)) < 0.005
+    assert _nrmse(after, before) > 0.02
+    assert np.array_equal(ev.predict(TWO[1:]), lone)
+    moved = ev.predict((TWO[0], Effect("rocker_unbalance", {"torque": 2.01, "phase": 6.1709})))
+    assert _nrmse(moved, after) < 0.25 * _nrmse(moved, before)  # continued along the other
+    plant = steady_cycle(RPM_TWO, [e.to_dict() for e in TWO], n=720).a_t / ev.m.R_a
+    assert _nrmse(after, plant) < 0.01 < 0.03 < _nrmse(before, plant)
+    assert _nrmse(ev.finer().predict(TWO), after) < 0.01  # the finer twin follows

@@ -406,3 +406,27 @@ def test_a_later_rounds_candidate_is_refined_jointly_with_the_effect_taken():
     assert joint.evals > 0 and said and "refined jointly" in said[0]
     (again,) = _joint_refits(exps, [joint], said.append, workers=2)
     assert again.fit_nrmse <= joint.fit_nrmse
+
+
+def test_the_effects_taken_are_moved_onto_the_response_the_machine_is_on():
+    """At 396.33 rpm the machine with an unbalance and a meshing error has two steady
+    responses, and the plant runs on the one the solves from the nominal branch do not reach:
+    other_branch finds it (a belt started on its other flank), every later solve of the model
+    starts there, and the note says so; once there, nothing closer is left."""
+    from ked_twin.analysis.selection import other_branch
+
+    two = (Effect("belt_meshing", {"amplitude": 9.287e-4, "teeth": 24, "element": 4}),
+           Effect("rocker_unbalance", {"torque": 1.9978, "phase": 6.1709}))
+    rec = simulate(PlantConfig(rpm=396.33, cycles=6, seed=5, noise_rel=0.003),
+                   [e.to_dict() for e in two])
+    exps = _experiments(rec)
+    before = pooled(exps, "fit", two, weighted=True)[0]
+    said: list[str] = []
+    moved = other_branch(exps, two, said.append)
+    assert moved is not None and moved[1:] == two and moved[0].name == "tacho_offset"
+    after = pooled(exps, "fit", moved, weighted=True)[0]
+    assert before > 0.03 and after < 0.015, (before, after)
+    assert pooled(exps, "fit", two, weighted=True)[0] < before  # the solves start there now
+    assert "closer to the recording" in said[0]
+    assert any("not the one continued from the nominal branch" in n for n in exps[0].notes)
+    assert other_branch(exps, moved, said.append) is None
