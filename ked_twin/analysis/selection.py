@@ -30,8 +30,9 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 
 from ..model import effects as fx
-from ..model.branches import find_branches
+from ..model.branches import Branch, find_branches
 from ..model.effects import Effect, Effects
+from ..model.machine import Machine
 from .evaluation import Evaluator, Stack, View, runs_here
 from .fitters import FITTERS, OFFSET_KEY, SCREENS, SPANS, first_pass, normalized_lsq, polish
 from .offset import correlation_length
@@ -537,49 +538,77 @@ def _seen_best(ev: Evaluator, effects: Effects, rows: np.ndarray, fit: np.ndarra
     return (float(r.fun), float(r.x)) if r.fun < c0 else (c0, d0)
 
 
+REBRANCH_STRETCH = (1.0, 1.1, 0.9)  # the effects' sizes the other responses are looked for at
+
+
+def stretched(m: Machine, effects: Effects, s: float) -> Effects:
+    """The effects with each one's size (its first magnitude: not an integer, not an angle;
+    a drift's change from the machine's own value) times s, within its bounds."""
+    out = []
+    for e in effects:
+        spec = fx.SPECS[e.name]
+        size = next((q for q in spec.params if not q.integer and not q.angle), None)
+        if e.name in fx.NUISANCE or size is None:
+            out.append(e)
+            continue
+        v = e.parameters[size.name]
+        v0 = float(getattr(m, size.name)) if e.name in fx.DRIFTS else 0.0
+        v = float(np.clip(v0 + s * (v - v0), size.lo, size.hi))
+        out.append(Effect(e.name, {**e.parameters, size.name: v}))
+    return tuple(out)
+
+
 def other_branch(exps: list[Experiment], effects: Effects, say: Callable[[str], None],
                  workers: int = 2) -> Effects | None:
     """The effects, with the tachometer correction that suits it, where the machine with them
     has, at an experiment's speed, another steady response than the one its solves reach from
-    the nominal branch, which repeats as the recording does and leaves at most REBRANCH_SHARE
-    of the fit cycles' sse: every later solve of a model holding them then starts from it
-    (Evaluator.rebranch). None where there is none. A real machine sits on one of its
-    responses, and with an effect there can be two where the nominal has one (396.3 rpm, an
-    unbalance with a meshing error: from the branch 0.042 NRMSE from the plant, from the
-    plant's own state 0.0035; a speed ripple was named for the difference)."""
+    the nominal branch (a belt on its other flanks), which repeats as the recording does and
+    leaves at most REBRANCH_SHARE of the fit cycles' sse: every later solve of a model holding
+    them then starts from it (Evaluator.rebranch). None where there is none. A real machine
+    sits on one of its responses, and with an effect there can be two where the nominal has
+    one (396.3 rpm, an unbalance with a meshing error: from the branch 0.042 NRMSE from the
+    plant, from the plant's own state 0.0035; a speed ripple was named for the difference).
+    Such a response can exist only beyond a size (there from an unbalance of about 1.9 N m),
+    and effects fitted on the other stop short of it (1.82 N m): where none is found at their
+    sizes, it is looked for at sizes 10 % larger and smaller (REBRANCH_STRETCH), and the
+    effects are returned at the size it was found at."""
     dyn = tuple(e for e in real_of(effects) if e.name not in fx.MEASUREMENT)
     if not dyn:
         return None
-    deg = None
+    found: list[tuple[Experiment, float, float, Branch, float, Effects]] = []
     for e in exps:
         ev = e.ev
-        m2, p, nodes = fx.apply(ev.m, e.rpm, ev.own + dyn)
-        branches = find_branches(m2, e.rpm, p, nodes, spp=ev.steps, workers=workers,
-                                 flanks_of=ev.rows_state(effects))
         cost, _ = _seen_best(ev, effects, ev.rows(effects), e.fit)
-        best = None
-        for b in branches:
-            if b.change > max(3 * e.spread, NO_REPEAT_SPREAD):
-                continue
-            c, d = _seen_best(ev, effects, b.steady.cycle, e.fit)
-            if c <= REBRANCH_SHARE * cost and (best is None or c < best[0]):
-                best = (c, b, d)
-        if best is None:
-            continue
-        c, b, d = best
-        ev.rebranch(dyn, b.x0, b.origin)
-        deg = d if deg is None else deg
+        for s in REBRANCH_STRETCH:
+            model = stretched(ev.m, effects, s)
+            sized = tuple(x for x in real_of(model) if x.name not in fx.MEASUREMENT)
+            m2, p, nodes = fx.apply(ev.m, e.rpm, ev.own + sized)
+            best = None
+            for b in find_branches(m2, e.rpm, p, nodes, spp=ev.steps, workers=workers,
+                                   flanks_of=ev.rows_state(model)):
+                if b.change > max(3 * e.spread, NO_REPEAT_SPREAD):
+                    continue
+                c, d = _seen_best(ev, model, b.steady.cycle, e.fit)
+                if c <= REBRANCH_SHARE * cost and (best is None or c < best[0]):
+                    best = (c, b, d)
+            if best is not None:
+                found.append((e, cost, *best, model))
+                break
+    if not found:
+        return None
+    for e, cost, c, b, d, model in found:
+        sized = tuple(x for x in real_of(model) if x.name not in fx.MEASUREMENT)
+        e.ev.rebranch(sized, b.x0, b.origin)
         n = e.fit.size
-        e.notes.append(f"with {_names(dyn)} the twin has {len(branches)} steady response(s) at "
-                       f"{e.rpm:.1f} rpm; used '{b.origin}' (closest to the recording), not "
-                       "the one continued from the nominal branch")
-        say(f"  {e.rpm:.1f} rpm with {_names(dyn)}: {len(branches)} steady response(s); "
-            f"'{b.origin}' is closer to the recording (fit rms {math.sqrt(c / n):.3g} against "
+        e.notes.append(f"with {_names(sized)} the twin has another steady response at "
+                       f"{e.rpm:.1f} rpm, closer to the recording than the one continued from "
+                       f"the nominal branch: '{b.origin}', used")
+        say(f"  {e.rpm:.1f} rpm with {_names(sized)}: '{b.origin}' is another steady response, "
+            f"closer to the recording (fit rms {math.sqrt(c / n):.3g} against "
             f"{math.sqrt(cost / n):.3g}, tachometer correction {d:.2f} deg): solved from there "
             "on")
-    if deg is None:
-        return None
-    return _with_offset(effects, deg) if abs(deg - _offset_deg(effects)) > 1e-3 else effects
+    _, _, _, _, d, model = found[0]
+    return _with_offset(model, d) if abs(d - _offset_deg(model)) > 1e-3 else model
 
 
 def step_floor2(exps: list[Experiment], effects: Effects) -> float:

@@ -155,8 +155,9 @@ def find_branches(m: Machine, rpm: float, p: np.ndarray | None = None,
     spp: integration steps per period of the highest mode (integrate.STEPS_PER_PERIOD).
     workers: threads the starts are solved on (the kernels release the GIL); the branches
     and their order are the same for any number. Each belt is also started on its other
-    flanks (flank_starts): of the state flanks_of where given (a fit's settled state), else of
-    the best response the other starts found."""
+    flanks (flank_starts) from the best response the other starts found. flanks_of: instead
+    of all that, only the belts of this state on their other flanks (another response of a
+    machine one of whose is known: a fit's settled state)."""
     if neighbours is None:
         neighbours = (rpm - 15.0, rpm + 15.0)
 
@@ -170,13 +171,11 @@ def find_branches(m: Machine, rpm: float, p: np.ndarray | None = None,
                 return [b for bs in pool.map(solve, jobs) for b in bs]
         return [b for j in jobs for b in solve(j)]
 
-    jobs = _start_jobs(m, rpm, p, tab, seed, neighbours, spp)
     if flanks_of is not None:
-        jobs += _flank_jobs(m, flanks_of)
-    found = _distinct([], solve_all(jobs))
-    if flanks_of is None:  # the belts of the best response found, each on its other flanks
-        found = _distinct(found, solve_all(_flank_jobs(m, found[0].x0)))
-    return found
+        return _distinct([], solve_all(_flank_jobs(m, flanks_of)))
+    found = _distinct([], solve_all(_start_jobs(m, rpm, p, tab, seed, neighbours, spp)))
+    # the belts of the best response found, each on its other flanks
+    return _distinct(found, solve_all(_flank_jobs(m, found[0].x0)))
 
 
 def _flank_jobs(m: Machine, x: np.ndarray) -> list[Callable[[], Iterator[tuple[str, np.ndarray]]]]:

@@ -428,5 +428,27 @@ def test_the_effects_taken_are_moved_onto_the_response_the_machine_is_on():
     assert before > 0.03 and after < 0.015, (before, after)
     assert pooled(exps, "fit", two, weighted=True)[0] < before  # the solves start there now
     assert "closer to the recording" in said[0]
-    assert any("not the one continued from the nominal branch" in n for n in exps[0].notes)
+    assert any("than the one continued from the nominal branch" in n for n in exps[0].notes)
     assert other_branch(exps, moved, said.append) is None
+
+
+def test_stretched_scales_each_effects_size_and_a_drifts_change():
+    """An effect's size (its first magnitude) times s; a drift's change from the machine's own
+    value; integers, angles and the nuisance as they are; never past the bounds."""
+    from ked_twin.analysis.selection import stretched
+
+    m = nominal()
+    model = (Effect("tacho_offset", {"deg": 0.4}),
+             Effect("rocker_unbalance", {"torque": 2.0, "phase": 1.0}),
+             Effect("process_load", {"torque": 1.0, "from_deg": 200.0, "to_deg": 250.0}),
+             Effect("belt_meshing", {"amplitude": 1e-3, "teeth": 24, "element": 4}),
+             Effect("friction_increase", {"Mf2": m.Mf2 + 2.0}),
+             Effect("input_speed_ripple", {"amplitude": 0.019, "order": 3, "phase": 0.5}))
+    out = stretched(m, model, 1.1)
+    assert out[0] == model[0]
+    assert out[1].parameters == pytest.approx({"torque": 2.2, "phase": 1.0})
+    assert out[2].parameters == pytest.approx({"torque": 1.1, "from_deg": 200.0, "to_deg": 250.0})
+    assert out[3].parameters == pytest.approx({"amplitude": 1.1e-3, "teeth": 24, "element": 4})
+    assert out[4].parameters["Mf2"] == pytest.approx(m.Mf2 + 2.2)
+    assert out[5].parameters["amplitude"] == 0.02  # the ripple's bound
+    assert stretched(m, model, 1.0) == model
