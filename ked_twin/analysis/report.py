@@ -12,6 +12,7 @@ import yaml
 
 from ..model.effects import NUISANCE, machine_with_effects
 from ..model.machine import Machine
+from .evaluation import Evaluator
 from .pipeline import Analysis, analyse, errors
 from .recording import Recording
 from .residual import describe, signature
@@ -24,6 +25,11 @@ SELECTION = ("forward selection on held-out cycles: an effect is added only if, 
              "floor (measured cycle-to-cycle spread and the twin's own floor); error_after is "
              "on evaluated cycles, used for neither fitting nor choosing")
 
+
+def with_effects(ev: Evaluator) -> list[dict]:
+    """The other steady responses the effects' models were solved on (selection.other_branch):
+    each set of effect kinds with the start it came from; [] where they continue the branch."""
+    return [{"effects": sorted(k), "used": origin} for k, (_, _, origin) in ev.rebranched.items()]
 
 def _residual(a: Analysis) -> dict:
     e = a.experiments[0]
@@ -57,7 +63,8 @@ def report_dict(sources: list[str], a: Analysis) -> dict:
         "branch": {"periodic": periodic, "branches_found": n_br,
                    "chosen_by": "closest to the recording",
                    "used": [e.ev.branch.origin for e in a.experiments],
-                   "cycle_change": [round(e.ev.branch.change, 5) for e in a.experiments]},
+                   "cycle_change": [round(e.ev.branch.change, 5) for e in a.experiments],
+                   "with_effects": [with_effects(e.ev) for e in a.experiments]},
         "tacho_offset_deg": {"value": math.degrees(a.offset),
                              "uncertainty": math.degrees(a.offset_u)},
         "candidates": [{"name": c.name, "nrmse": c.select_nrmse, "fit_nrmse": c.fit_nrmse,

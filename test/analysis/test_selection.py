@@ -430,6 +430,10 @@ def test_the_effects_taken_are_moved_onto_the_response_the_machine_is_on():
     assert "closer to the recording" in said[0]
     assert any("than the one continued from the nominal branch" in n for n in exps[0].notes)
     assert other_branch(exps, moved, said.append) is None
+    from ked_twin.analysis.report import with_effects
+
+    assert with_effects(exps[0].ev) == [{"effects": ["belt_meshing", "rocker_unbalance"],
+                                         "used": "belt 1 moved -2.5 backlashes"}]
 
 
 def test_stretched_scales_each_effects_size_and_a_drifts_change():
