@@ -67,6 +67,27 @@ def test_two_effects_at_once_are_both_found_and_fitted(tmp_path):  # friction (b
     assert r["error_after"]["nrmse"] < 0.1 * r["error_before"]["nrmse"], r["error_after"]
 
 
+@pytest.mark.slow
+def test_two_effects_on_the_response_the_machine_is_on(tmp_path):
+    """An unbalance with a meshing error at 396.4 rpm (the pairs' seed-2 draw): the plant runs
+    on a response of that machine the solves from the nominal branch do not reach, and a speed
+    ripple was named third for the 4 % between them. On the other response (a belt on its
+    other flanks, found at the effects' sizes 10 % up) both are named, right, and nothing else;
+    the report says which response was used."""
+    effects = (Effect("belt_meshing", {"amplitude": 9.287e-4, "teeth": 24, "element": 4}),
+               Effect("rocker_unbalance", {"torque": 1.9978, "phase": 6.1709}))
+    rec = simulate(PlantConfig(rpm=396.3576, cycles=10, noise_rel=0.003, seed=2396),
+                   [e.to_dict() for e in effects])
+    r = run(tmp_path, rec)
+    found = {e["name"]: e for e in r["effects"]}
+    assert sorted(found) == sorted(e.name for e in effects), (effects, r["effects"])
+    for e in effects:
+        assert not parameters_off(e, found[e.name]), (e, found[e.name])
+    assert r["error_after"]["nrmse"] < 0.01, r["error_after"]
+    used = r["branch"]["with_effects"][0]
+    assert used and used[0]["used"].startswith("belt "), r["branch"]
+
+
 def test_nominal_recording_names_nothing(tmp_path):
     """At 187.3 rpm the nominal machine has no repeating cycle (the plant's warm-up never
     settles): 60 cycles of it give such a recording as well as its default 240 (35 s more)."""
