@@ -5,8 +5,9 @@ machine has more than one steady response (MODEL.md): which one a run lands on d
 it starts. A real machine sits on one of them; `find_branches` collects the distinct ones
 reached from the rigid kinematic state (shooting after a short warm-up, and a long transient
 as a machine run up from rest), from perturbed and high-amplitude states, from the steady
-states of neighbouring speeds (continuation), and from the best of those with each belt moved
-onto its other flanks. Angles rad, speeds rpm, accelerations rad/s^2.
+states of neighbouring speeds (continuation), and, where none of those repeats, from the best
+of them with each belt moved onto its other flanks. Angles rad, speeds rpm, accelerations
+rad/s^2.
 """
 
 from __future__ import annotations
@@ -154,8 +155,10 @@ def find_branches(m: Machine, rpm: float, p: np.ndarray | None = None,
 
     spp: integration steps per period of the highest mode (integrate.STEPS_PER_PERIOD).
     workers: threads the starts are solved on (the kernels release the GIL); the branches
-    and their order are the same for any number. Each belt is also started on its other
-    flanks (flank_starts) from the best response the other starts found. flanks_of: instead
+    and their order are the same for any number. Where none of those starts repeats, each
+    belt is also started on its other flanks (flank_starts) from the best response they found,
+    unless friction creeps (there a belt's place in its gap is the balance of creep, not the
+    flank it was thrown on, and the flanks' solves cost a minute a speed). flanks_of: instead
     of all that, only the belts of this state on their other flanks (another response of a
     machine one of whose is known: a fit's settled state)."""
     if neighbours is None:
@@ -174,7 +177,10 @@ def find_branches(m: Machine, rpm: float, p: np.ndarray | None = None,
     if flanks_of is not None:
         return _distinct([], solve_all(_flank_jobs(m, flanks_of)))
     found = _distinct([], solve_all(_start_jobs(m, rpm, p, tab, seed, neighbours, spp)))
-    # the belts of the best response found, each on its other flanks
+    creeps = (d.creep_scale(m, rpm) if p is None else p[d.VS]) > 0.0
+    if found[0].periodic or creeps:
+        return found
+    # none repeats: the belts of the best response found, each on its other flanks
     return _distinct(found, solve_all(_flank_jobs(m, found[0].x0)))
 
 
