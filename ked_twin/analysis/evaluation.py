@@ -2,7 +2,9 @@
 
 It gives the twin's rocker acceleration on the measured cycles' grid (n uniform instants from
 the tachometer pulse, which fires at cam angle `offset` rad) for any set of added effects,
-warm-started from the branch's own steady state so that a fit never jumps to another branch.
+warm-started from the branch's own steady state so that a fit never jumps to another branch
+(or, once the selection has found the machine with some effects on another response of its
+own, from that one: `rebranch`).
 `View` puts effects already chosen underneath (what forward selection fits on top of), `Stack`
 joins several experiments (speeds, recordings) into one long cycle: the fitters see the same
 interface in every case. Accelerations in rad/s^2 (a_t / R_a).

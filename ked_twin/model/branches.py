@@ -89,11 +89,11 @@ FLANK_SHIFT = 2.5  # backlashes a belt's start is moved by to land on its other 
 
 def flank_starts(m: Machine, x: np.ndarray) -> list[tuple[str, np.ndarray]]:
     """Starts from the cycle-start state x with one belt element's stretch moved by
-    FLANK_SHIFT of its backlash either way: a belt can
-    run on either flank, and which one a machine settles on depends on how it was run up. At
-    396.4 rpm with an unbalance and a meshing error the plant's run-up puts belt 1 two
-    backlashes from where shooting from the rigid state and every transient put it, on a
-    response 4 % apart (element 1 moved by 2 or 3 backlashes reaches it; by 1 it does not)."""
+    FLANK_SHIFT of its backlash either way: a belt can run on either flank, and which one a
+    machine settles on depends on how it was run up. At 396.4 rpm with an unbalance and a
+    meshing error the plant's run-up puts belt 1 two backlashes from where shooting from the
+    rigid state and every transient put it, on a response 4 % apart (element 1 moved by 2 or 3
+    backlashes reaches it; by 1 it does not)."""
     out = []
     # the coordinates moved: alpha1 for element 1, alpha2 for 2, gamma4 with gamma5 for 4
     for el, gap, moved in ((1, m.g1, [0]), (2, m.g2, [1]), (4, m.g4, [3, 4])):
