@@ -156,7 +156,8 @@ class Evaluator:
         return self._solve(effects, near)[0]
 
     def rows_state(self, effects: Effects) -> np.ndarray:
-        """The settled cycle-start state of the machine with effects, on this branch."""
+        """The settled cycle-start state of the machine with effects (on this branch, or the
+        response rebranch moved their kinds to)."""
         return self._solve(tuple(e for e in effects if e.name not in fx.MEASUREMENT))[1]
 
     def _solve(self, effects: Effects, near: Effects | None = None
@@ -195,17 +196,39 @@ class Evaluator:
         response of the machine with them that is not the continuation of the nominal
         branch's (at 396.4 rpm an unbalance with a meshing error has two; from the branch the
         solves land on the one 4 % from the machine, which a speed ripple was then fitted to)."""
-        kinds = frozenset(e.name for e in effects if e.name not in fx.MEASUREMENT)
+        kinds = self._kinds(effects)
         self.rebranched[kinds] = (tuple(effects), np.array(x0, dtype=float), origin)
         self._rebranch_jacs.pop(kinds, None)
-        self._solved = {(): self._solved[()]} if () in self._solved else {}
-        self._near_jacs.clear()
+        self._forget_solves()
         if self._finer is not None:
             self._finer.rebranch(effects, x0, origin)
+
+    def unbranch(self, effects: Effects) -> None:
+        """Undo rebranch for the kinds of effects: their models continue the branch again."""
+        kinds = self._kinds(effects)
+        if self.rebranched.pop(kinds, None) is not None:
+            self._rebranch_jacs.pop(kinds, None)
+            self._forget_solves()
+        if self._finer is not None:
+            self._finer.unbranch(effects)
+
+    @staticmethod
+    def _kinds(effects: Effects) -> frozenset[str]:
+        kinds = frozenset(e.name for e in effects if e.name not in fx.MEASUREMENT)
+        if not kinds:  # the empty set is held by every model, the nominal's too
+            raise ValueError("rebranch: no effect that changes the motion")
+        return kinds
+
+    def _forget_solves(self) -> None:
+        """Every solve but the branch's own, which may have started elsewhere now. Not while
+        fits run: the selection moves responses between its rounds."""
+        self._solved = {(): self._solved[()]} if () in self._solved else {}
+        self._near_jacs.clear()
         self.set_offset(self.offset)
 
     def _rebranch_kinds(self, dyn: Effects) -> frozenset[str] | None:
-        """The largest set of rebranched kinds that the model dyn holds, if any."""
+        """The largest set of rebranched kinds that the model dyn holds, if any (of two as
+        large, the one rebranched first)."""
         names = {e.name for e in dyn}
         held = [k for k in self.rebranched if k <= names]
         return max(held, key=len) if held else None
@@ -242,11 +265,12 @@ class Evaluator:
         start from the branch's state, as the twin's own do, so that the move holds the
         shooting's own stop as well as the step's."""
         if self._finer is None:
-            self._finer = Evaluator(self.m, self.rpm, self.n, branch=self.branch,
-                                    branches=self.branches, offset=self.offset,
-                                    lowpass=self.lowpass, steps=2 * self.steps)
+            finer = Evaluator(self.m, self.rpm, self.n, branch=self.branch,
+                              branches=self.branches, offset=self.offset,
+                              lowpass=self.lowpass, steps=2 * self.steps)
             for effects, x0, origin in self.rebranched.values():
-                self._finer.rebranch(effects, x0, origin)
+                finer.rebranch(effects, x0, origin)
+            self._finer = finer  # published once it starts where this one does
         if self._finer.offset != self.offset:
             self._finer.set_offset(self.offset)
         return self._finer

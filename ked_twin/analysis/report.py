@@ -27,9 +27,11 @@ SELECTION = ("forward selection on held-out cycles: an effect is added only if, 
 
 
 def with_effects(ev: Evaluator) -> list[dict]:
-    """The other steady responses the effects' models were solved on (selection.other_branch):
-    each set of effect kinds with the start it came from; [] where they continue the branch."""
+    """The other steady responses the effects' models were solved on (selection.other_branch,
+    every set moved during the selection): each set of effect kinds with the start it came
+    from; [] where they continue the branch."""
     return [{"effects": sorted(k), "used": origin} for k, (_, _, origin) in ev.rebranched.items()]
+
 
 def _residual(a: Analysis) -> dict:
     e = a.experiments[0]

@@ -30,8 +30,9 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 
 from ..model import effects as fx
-from ..model.branches import Branch, find_branches
+from ..model.branches import SAME_BRANCH, Branch, find_branches
 from ..model.effects import Effect, Effects
+from ..model.integrate import C, cycle_change
 from ..model.machine import Machine
 from .evaluation import Evaluator, Stack, View, runs_here
 from .fitters import FITTERS, OFFSET_KEY, SCREENS, SPANS, first_pass, normalized_lsq, polish
@@ -354,10 +355,16 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
         moved = (other_branch(exps, chosen, say, workers)
                  if real_of(chosen) and cur**2 >= STOP * floor2 else None)
         if moved is not None:
-            chosen = joint_refine(exps, moved)
-            cur = pooled(exps, "select", chosen, weighted=True)[0]
-            say(f"  {_names(real_of(chosen))} on that response, refined: select nrmse "
-                f"{cur:.4f}  {' '.join(_fmt(e.parameters) for e in real_of(chosen))}")
+            there = joint_refine(exps, moved)
+            cur_there = pooled(exps, "select", there, weighted=True)[0]
+            if cur_there < cur:
+                chosen, cur = there, cur_there
+                say(f"  {_names(real_of(chosen))} on that response, refined: select nrmse "
+                    f"{cur:.4f}  {' '.join(_fmt(e.parameters) for e in real_of(chosen))}")
+            else:  # the select cycles disagree: back on the response continued
+                for e in exps:
+                    e.ev.unbranch(moved)
+                say(f"  on that response the select cycles leave {cur_there:.4f}: not used")
         if real_of(chosen):  # what the effects taken add to the twin's own floor
             step2 = step_floor2(exps, chosen)
             if step2 > STEP_FLOOR_MAX**2:  # another branch at twice the steps, not a step error
@@ -532,7 +539,9 @@ def _seen_best(ev: Evaluator, effects: Effects, rows: np.ndarray, fit: np.ndarra
     def cost(d: float) -> float:
         return float(np.sum((fit - ev.measured(_with_offset(effects, d), rows)) ** 2))
 
-    r = minimize_scalar(cost, bounds=(d0 - REBRANCH_OFFSET_DEG, d0 + REBRANCH_OFFSET_DEG),
+    lo, hi = fx.bounds("tacho_offset")["deg"]
+    r = minimize_scalar(cost, bounds=(max(d0 - REBRANCH_OFFSET_DEG, lo),
+                                      min(d0 + REBRANCH_OFFSET_DEG, hi)),
                         method="bounded", options={"xatol": 1e-3})
     c0 = cost(d0)
     return (float(r.fun), float(r.x)) if r.fun < c0 else (c0, d0)
@@ -584,9 +593,11 @@ def other_branch(exps: list[Experiment], effects: Effects, say: Callable[[str], 
             sized = tuple(x for x in real_of(model) if x.name not in fx.MEASUREMENT)
             m2, p, nodes = fx.apply(ev.m, e.rpm, ev.own + sized)
             best = None
+            here = ev.rows(model)[:, C["ddgamma5"]]  # the response the solves continue to
             for b in find_branches(m2, e.rpm, p, nodes, spp=ev.steps, workers=workers,
                                    flanks_of=ev.rows_state(model)):
-                if b.change > max(3 * e.spread, NO_REPEAT_SPREAD):
+                if (b.change > max(3 * e.spread, NO_REPEAT_SPREAD)
+                        or cycle_change(b.mean_accel, here) <= SAME_BRANCH):
                     continue
                 c, d = _seen_best(ev, model, b.steady.cycle, e.fit)
                 if c <= REBRANCH_SHARE * cost and (best is None or c < best[0]):
@@ -596,6 +607,7 @@ def other_branch(exps: list[Experiment], effects: Effects, say: Callable[[str], 
                 break
     if not found:
         return None
+    found.sort(key=lambda f: f[2] / f[1])  # the experiment it helps most sets size and offset
     for e, cost, c, b, d, model in found:
         sized = tuple(x for x in real_of(model) if x.name not in fx.MEASUREMENT)
         e.ev.rebranch(sized, b.x0, b.origin)

@@ -85,24 +85,30 @@ def transient(m: Machine, rpm: float, x: np.ndarray | None = None, seconds: floa
 
 
 FLANK_SHIFT = 2.5  # backlashes a belt's start is moved by to land on its other flank
+FLANK = "flank: "  # the origin of a start flank_starts made begins so
 
 
 def flank_starts(m: Machine, x: np.ndarray) -> list[tuple[str, np.ndarray]]:
-    """Starts from the cycle-start state x with one belt element's stretch moved by
-    FLANK_SHIFT of its backlash either way: a belt can run on either flank, and which one a
-    machine settles on depends on how it was run up. At 396.4 rpm with an unbalance and a
-    meshing error the plant's run-up puts belt 1 two backlashes from where shooting from the
-    rigid state and every transient put it, on a response 4 % apart (element 1 moved by 2 or 3
-    backlashes reaches it; by 1 it does not)."""
+    """Starts from the cycle-start state x with one coordinate moved by FLANK_SHIFT of a belt's
+    backlash either way, nothing else: alpha1 by belt 1's (it stretches belts 1 and 2 the
+    opposite ways), alpha2 by belt 2's (belt 2 and the cam contact), gamma4 with gamma5 by belt
+    4's (belt 4 alone). A belt can run on either flank, and which one a machine settles on
+    depends on how it was run up: at 396.4 rpm with an unbalance and a meshing error the
+    plant's run-up settles with alpha1 two of belt 1's backlashes from where shooting from the
+    rigid state and every transient put it, on a response 4 % apart (alpha1 moved by 2 or 3
+    backlashes reaches it; by 1 it does not). With the rigid drive alpha1 and alpha2 are the
+    drive's: only gamma4 is moved."""
     out = []
-    # the coordinates moved: alpha1 for element 1, alpha2 for 2, gamma4 with gamma5 for 4
-    for el, gap, moved in ((1, m.g1, [0]), (2, m.g2, [1]), (4, m.g4, [3, 4])):
+    moves = [("gamma4", m.g4, [3, 4])]
+    if not m.rigid_drive:
+        moves = [("alpha1", m.g1, [0]), ("alpha2", m.g2, [1]), *moves]
+    for coord, gap, moved in moves:
         if gap <= 0.0:
             continue
         for sign in (-1.0, 1.0):
             y = np.array(x, dtype=float)
             y[moved] += sign * FLANK_SHIFT * gap
-            out.append((f"belt {el} moved {sign * FLANK_SHIFT:+g} backlashes", y))
+            out.append((f"{FLANK}{coord} moved {sign * FLANK_SHIFT:+g} backlashes", y))
     return out
 
 

@@ -85,7 +85,7 @@ def test_two_effects_on_the_response_the_machine_is_on(tmp_path):
         assert not parameters_off(e, found[e.name]), (e, found[e.name])
     assert r["error_after"]["nrmse"] < 0.01, r["error_after"]
     used = r["branch"]["with_effects"][0]
-    assert used and used[0]["used"].startswith("belt "), r["branch"]
+    assert used and used[0]["used"].startswith("flank: "), r["branch"]
 
 
 def test_nominal_recording_names_nothing(tmp_path):

@@ -162,9 +162,10 @@ def test_complete_cycles():
 
 
 def test_train_rpm_is_the_pulse_trains_slope_across_cycles_left_out():
-    """Under a trigger's independent jitter the speed from the train's slope is several times
-    closer than the median cycle's (the speed a twin near a transition of its response is
-    solved at); a cycle left out between two others is counted in, not taken as a stop."""
+    """Under a trigger's independent jitter the speed from the train's slope is about three
+    times closer than the median cycle's (the speed a twin near a transition of its response
+    is solved at); a cycle left out, or a pause that is no whole number of cycles, splits the
+    train into runs with one slope, not one line across."""
     rng = np.random.default_rng(3)
     rpm, jitter = 396.3576, 5e-6
     T = 60.0 / rpm
@@ -180,6 +181,11 @@ def test_train_rpm_is_the_pulse_trains_slope_across_cycles_left_out():
     cycles = [c for i, c in enumerate(itertools.pairwise(pulses)) if i != 4]
     assert train_rpm(cycles) == pytest.approx(rpm, rel=1e-12)
     assert train_rpm(cycles[:1]) == pytest.approx(rpm, rel=1e-12)
+    # stopped and restarted at the same speed 2.5 cycles later: no phase is kept across
+    pulses = np.concatenate([np.arange(6) * T, (7.5 + np.arange(6)) * T])
+    cycles = [(a, b) for a, b in itertools.pairwise(pulses) if b - a < 1.5 * T]
+    assert len(cycles) == 10
+    assert train_rpm(cycles) == pytest.approx(rpm, rel=1e-12)
 
 
 def test_align_to_tacho():

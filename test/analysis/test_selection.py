@@ -432,8 +432,9 @@ def test_the_effects_taken_are_moved_onto_the_response_the_machine_is_on():
     assert other_branch(exps, moved, said.append) is None
     from ked_twin.analysis.report import with_effects
 
-    assert with_effects(exps[0].ev) == [{"effects": ["belt_meshing", "rocker_unbalance"],
-                                         "used": "belt 1 moved -2.5 backlashes"}]
+    used = with_effects(exps[0].ev)
+    assert [u["effects"] for u in used] == [["belt_meshing", "rocker_unbalance"]]
+    assert used[0]["used"].startswith("flank: ")
 
 
 def test_stretched_scales_each_effects_size_and_a_drifts_change():

@@ -49,9 +49,9 @@ def test_starts_solved_side_by_side_find_the_same_branches_in_the_same_order():
 
 
 def test_each_belt_is_started_on_its_other_flanks():
-    """flank_starts moves one belt element's coordinate (with gamma5 along for element 4) by
-    FLANK_SHIFT backlashes either way, nothing else."""
-    from ked_twin.model.branches import FLANK_SHIFT, flank_starts
+    """flank_starts moves one coordinate (gamma4 with gamma5 along) by FLANK_SHIFT of a belt's
+    backlash either way, nothing else; under the rigid drive only gamma4."""
+    from ked_twin.model.branches import FLANK, FLANK_SHIFT, flank_starts
 
     m = nominal()
     x = np.linspace(0.1, 1.0, 10)
@@ -62,7 +62,9 @@ def test_each_belt_is_started_on_its_other_flanks():
         d = y - x
         assert np.allclose(np.abs(d[moved]), FLANK_SHIFT * gap)
         assert np.all(np.delete(d, moved) == 0.0)
-        assert origin.startswith("belt ")
+        assert origin.startswith(FLANK)
+    rigid = flank_starts(m.with_(rigid_drive=True), x)
+    assert [o for o, _ in rigid] == [o for o, _ in starts[4:]]
 
 
 def test_a_belt_on_its_other_flank_repeats_where_no_other_start_does():
@@ -71,13 +73,14 @@ def test_a_belt_on_its_other_flank_repeats_where_no_other_start_does():
     repeats its cycle: started with belt 2 or 4 on its other flanks, the twin repeats too and
     meets the plant within 1 %."""
     from ked_twin.analysis.evaluation import STEPS, align
+    from ked_twin.model.branches import FLANK
     from ked_twin.plant.plant import steady_cycle
 
     rpm = 150.0
     bs = find_branches(nominal(), rpm, spp=STEPS, workers=2)
     periodic = [b for b in bs if b.periodic]
-    assert periodic and all(b.origin.startswith("belt ") for b in periodic)
-    assert any(not b.periodic and not b.origin.startswith("belt ") for b in bs)
+    assert periodic and all(b.origin.startswith(FLANK) for b in periodic)
+    assert any(not b.periodic and not b.origin.startswith(FLANK) for b in bs)
     plant = steady_cycle(rpm, [], n=720)
     assert plant.converged
     for b in periodic:
