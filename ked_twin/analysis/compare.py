@@ -149,31 +149,6 @@ def compare_cycle(t: np.ndarray, ddgamma5: np.ndarray, t0: float, t1: float, twi
                            measured=meas, twin=tw, residual=res)
 
 
-def train_rpm(cycles: list[tuple[float, float]]) -> float:
-    """The speed (rpm) of the pulse train the cycles (t0, t1) at one speed bound: the slope of
-    least-squares lines through its pulse instants against their count, one slope for every
-    run of back-to-back cycles, each run its own intercept (a pause, or a cycle left out, is
-    not counted across: a machine stopped and restarted keeps no phase). Under a trigger's
-    jitter, independent from pulse to pulse, this is the least-variance speed: over 10 cycles
-    its error is about a third of the median cycle's (at 396.4 rpm under 5 us of jitter 0.0017
-    rpm against 0.005, enough to move the twin across a transition of its response)."""
-    med = float(np.median([b - a for a, b in cycles]))
-    runs: list[list[float]] = []
-    for a, b in cycles:
-        if runs and a == runs[-1][-1]:
-            runs[-1].append(b)
-        else:
-            runs.append([a, b])
-    num = den = 0.0
-    for run in runs:
-        t = np.array(run)
-        k = np.arange(t.size) - 0.5 * (t.size - 1)
-        num += float(k @ (t - t.mean()))
-        den += float(k @ k)
-    slope = num / den if den > 0.0 else 0.0
-    return 60.0 / slope if slope > 0.0 else 60.0 / med
-
-
 def complete_cycles(t: np.ndarray, tacho: np.ndarray) -> list[tuple[float, float]]:
     """(t0, t1) of every pulse pair whose cycle the samples cover entirely."""
     if t.size == 0:

@@ -24,7 +24,7 @@ from ..model.machine import Machine
 from ..model.modal import natural_frequencies
 from . import offset as tacho_offset
 from . import screen
-from .compare import complete_cycles, resample, train_rpm
+from .compare import complete_cycles, resample
 from .evaluation import STEPS, Evaluator, grid_size
 from .evaluation import lowpass as _lowpass
 from .recording import InputError, Recording
@@ -82,7 +82,7 @@ def experiments_of(rec: Recording, R_a: float, source: str) -> tuple[list[Experi
     kept = [p for p in pairs if p not in holes]
     exps = []
     for seg in _segments(kept):
-        rpm = train_rpm(seg)
+        rpm = 60.0 / float(np.median([b - a for a, b in seg]))
         if len(seg) < 2:
             notes.append(f"left out a lone cycle at {rpm:.1f} rpm: nothing to fit it with")
             continue

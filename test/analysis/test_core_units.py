@@ -8,13 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from ked_twin.analysis.compare import (
-    TwinCycle,
-    align_to_tacho,
-    compare_cycle,
-    complete_cycles,
-    train_rpm,
-)
+from ked_twin.analysis.compare import TwinCycle, align_to_tacho, compare_cycle, complete_cycles
 from ked_twin.analysis.offset import correlation_length, estimate
 from ked_twin.analysis.residual import describe, signature
 from ked_twin.analysis.scoring import ANGLE_TOL_DEG, REL_TOL, param_error, score
@@ -159,33 +153,6 @@ def test_complete_cycles():
     assert complete_cycles(t, tacho) == [(0.1, 0.3), (0.3, 0.6), (0.6, 0.9)]
     assert complete_cycles(np.array([]), tacho) == []
     assert complete_cycles(t, np.array([0.5])) == []
-
-
-def test_train_rpm_is_the_pulse_trains_slope_across_cycles_left_out():
-    """Under a trigger's independent jitter the speed from the train's slope is about three
-    times closer than the median cycle's (the speed a twin near a transition of its response
-    is solved at); a cycle left out, or a pause that is no whole number of cycles, splits the
-    train into runs with one slope, not one line across."""
-    rng = np.random.default_rng(3)
-    rpm, jitter = 396.3576, 5e-6
-    T = 60.0 / rpm
-    med_err, train_err = [], []
-    for _ in range(200):
-        pulses = np.arange(11) * T + rng.normal(0.0, jitter, 11)
-        cycles = list(itertools.pairwise(pulses))
-        med_err.append(60.0 / float(np.median([b - a for a, b in cycles])) - rpm)
-        train_err.append(train_rpm(cycles) - rpm)
-    assert rms(train_err) < 0.4 * rms(med_err)
-    assert abs(np.mean(train_err)) < 3 * rms(train_err) / math.sqrt(200)  # no bias
-    pulses = np.arange(12) * T
-    cycles = [c for i, c in enumerate(itertools.pairwise(pulses)) if i != 4]
-    assert train_rpm(cycles) == pytest.approx(rpm, rel=1e-12)
-    assert train_rpm(cycles[:1]) == pytest.approx(rpm, rel=1e-12)
-    # stopped and restarted at the same speed 2.5 cycles later: no phase is kept across
-    pulses = np.concatenate([np.arange(6) * T, (7.5 + np.arange(6)) * T])
-    cycles = [(a, b) for a, b in itertools.pairwise(pulses) if b - a < 1.5 * T]
-    assert len(cycles) == 10
-    assert train_rpm(cycles) == pytest.approx(rpm, rel=1e-12)
 
 
 def test_align_to_tacho():
