@@ -254,9 +254,7 @@ class Evaluator:
     def _start(self, near: Effects | None) -> np.ndarray:
         """Where a solve starts: the settled state of near (solved first if need be), else the
         branch's."""
-        if near is None:
-            return self.x0
-        return self._solve(tuple(e for e in near if e.name not in fx.MEASUREMENT))[1]
+        return self.x0 if near is None else self.rows_state(near)
 
     def finer(self) -> Evaluator:
         """This evaluator at twice the integration steps, on the same branch and tachometer: how

@@ -584,7 +584,7 @@ def other_branch(exps: list[Experiment], effects: Effects, say: Callable[[str], 
     dyn = tuple(e for e in real_of(effects) if e.name not in fx.MEASUREMENT)
     if not dyn:
         return None
-    found: list[tuple[Experiment, float, float, Branch, float, Effects]] = []
+    found: list[tuple[Experiment, float, float, Branch, float, Effects, Effects]] = []
     for e in exps:
         ev = e.ev
         cost, _ = _seen_best(ev, effects, ev.rows(effects), e.fit)
@@ -603,13 +603,12 @@ def other_branch(exps: list[Experiment], effects: Effects, say: Callable[[str], 
                 if c <= REBRANCH_SHARE * cost and (best is None or c < best[0]):
                     best = (c, b, d)
             if best is not None:
-                found.append((e, cost, *best, model))
+                found.append((e, cost, *best, model, sized))
                 break
     if not found:
         return None
     found.sort(key=lambda f: f[2] / f[1])  # the experiment it helps most sets size and offset
-    for e, cost, c, b, d, model in found:
-        sized = tuple(x for x in real_of(model) if x.name not in fx.MEASUREMENT)
+    for e, cost, c, b, d, _, sized in found:
         e.ev.rebranch(sized, b.x0, b.origin)
         n = e.fit.size
         e.notes.append(f"with {_names(sized)} the twin has another steady response at "
@@ -619,7 +618,7 @@ def other_branch(exps: list[Experiment], effects: Effects, say: Callable[[str], 
             f"closer to the recording (fit rms {math.sqrt(c / n):.3g} against "
             f"{math.sqrt(cost / n):.3g}, tachometer correction {d:.2f} deg): solved from there "
             "on")
-    _, _, _, _, d, model = found[0]
+    _, _, _, _, d, model, _ = found[0]
     return _with_offset(model, d) if abs(d - _offset_deg(model)) > 1e-3 else model
 
 
