@@ -160,6 +160,12 @@ class Evaluator:
         response rebranch moved their kinds to)."""
         return self._solve(tuple(e for e in effects if e.name not in fx.MEASUREMENT))[1]
 
+    def origin_of(self, effects: Effects) -> str:
+        """How the response the machine with effects is solved on was reached: the branch's
+        origin, or the one rebranch moved their kinds to."""
+        kinds = self._rebranch_kinds(tuple(e for e in effects if e.name not in fx.MEASUREMENT))
+        return self.branch.origin if kinds is None else self.rebranched[kinds][2]
+
     def _solve(self, effects: Effects, near: Effects | None = None
                ) -> tuple[np.ndarray, np.ndarray]:
         """(steady cycle, settled cycle-start state) of the machine with effects (see rows)."""

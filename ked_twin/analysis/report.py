@@ -11,7 +11,7 @@ import numpy as np
 import yaml
 
 from ..model.effects import NUISANCE, machine_with_effects
-from ..model.machine import Machine
+from ..model.machine import Machine, Response
 from .evaluation import Evaluator
 from .pipeline import Analysis, analyse, errors
 from .recording import Recording
@@ -101,10 +101,20 @@ def write_json(path: Path, report: dict) -> None:
     path.write_text(json.dumps(report, indent=2, allow_nan=True) + "\n")
 
 
+def responses(a: Analysis) -> tuple[Response, ...]:
+    """The steady response the twin with the effects found ran on at each recording's speed:
+    the one closest to the recording, where the twin's own start would not find it (a belt on
+    its other flanks) too."""
+    effs = a.selection.effects
+    return tuple(Response(round(e.rpm, 4), tuple(float(v) for v in e.ev.rows_state(effs)),
+                          e.ev.origin_of(effs)) for e in a.experiments)
+
+
 def augmented_yaml(m: Machine, a: Analysis) -> str:
-    """The machine plus the effects found, as a YAML the twin loads (machine_config) and
-    close_loop starts from (--machine): the loop can be iterated."""
-    d = machine_with_effects(m, a.selection.effects).to_dict()
+    """The machine plus the effects found and the response it runs on at each speed, as a
+    YAML the twin loads (machine_config) and close_loop starts from (--machine): the loop can
+    be iterated, and the comparator and sim start on the response the recording showed."""
+    d = machine_with_effects(m, a.selection.effects).with_(responses=responses(a)).to_dict()
     return yaml.safe_dump(d, sort_keys=False)
 
 

@@ -5,9 +5,9 @@ machine has more than one steady response (MODEL.md): which one a run lands on d
 it starts. A real machine sits on one of them; `find_branches` collects the distinct ones
 reached from the rigid kinematic state (shooting after a short warm-up, and a long transient
 as a machine run up from rest), from perturbed and high-amplitude states, from the steady
-states of neighbouring speeds (continuation), and, where none of those repeats, from the best
-of them with each belt moved onto its other flanks. Angles rad, speeds rpm, accelerations
-rad/s^2.
+states of neighbouring speeds (continuation), from the response the machine file says the
+machine runs on (close_loop writes it), and, where none of those repeats, from the best of them
+with each belt moved onto its other flanks. Angles rad, speeds rpm, accelerations rad/s^2.
 """
 
 from __future__ import annotations
@@ -34,6 +34,8 @@ from .machine import Machine
 TRANSIENT_S = 60.0      # machine time of the run-up from rest, s (zeta*omega of the 6 Hz mode
 #                         is ~0.09 1/s; friction and backlash damp much faster in practice)
 SAME_BRANCH = 0.02      # two responses whose mean cycles differ by less than this are one
+CARRY_SPAN = 0.03       # a machine file's response is a start within 3 % of its speed
+CARRIED = "the machine file's response"  # the origin of that start begins so
 
 
 @dataclass
@@ -112,6 +114,18 @@ def flank_starts(m: Machine, x: np.ndarray) -> list[tuple[str, np.ndarray]]:
     return out
 
 
+def carried_start(m: Machine, rpm: float) -> tuple[str, np.ndarray] | None:
+    """(origin, cycle-start state) of the response m's file carries nearest rpm, within
+    CARRY_SPAN of its speed; its rates scaled to rpm. None where it carries none there."""
+    near = [r for r in m.responses if abs(r.rpm / rpm - 1.0) <= CARRY_SPAN]
+    if not near:
+        return None
+    r = min(near, key=lambda r: abs(r.rpm - rpm))
+    x = np.array(r.x0, dtype=float)
+    x[5:] *= rpm / r.rpm
+    return f"{CARRIED} at {r.rpm:.2f} rpm ({r.origin or 'no origin given'})", x
+
+
 def _at_speed(p: np.ndarray, rpm: float, m: Machine) -> np.ndarray:
     """Packed parameters at another speed: the drive's speed changes, and the friction law with
     it where that speed is on the other side of dynamics.creep_scale's line."""
@@ -149,7 +163,9 @@ def _start_jobs(m: Machine, rpm: float, p, tab, seed: int, neighbours: tuple[flo
                          steps_per_period=spp).x0
         yield f"continued from {r:g} rpm", transient(m, rpm, x, 10.0, p, tab, spp)
 
-    return [rigid, from_rest, *(partial(continued, r) for r in neighbours if r > 0)]
+    carried = carried_start(m, rpm)
+    jobs = [rigid, from_rest, *(partial(continued, r) for r in neighbours if r > 0)]
+    return [partial(iter, [carried]), *jobs] if carried is not None else jobs
 
 
 def find_branches(m: Machine, rpm: float, p: np.ndarray | None = None,

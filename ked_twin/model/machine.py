@@ -34,6 +34,25 @@ class ConfigError(ValueError):
     """A machine configuration that cannot be used; the message names the field."""
 
 
+STATE_SIZE = 10  # alpha1, alpha2, gamma3, gamma4, gamma5 and their rates (integrate's state)
+
+
+@dataclass(frozen=True)
+class Response:
+    """A steady response the machine was found running on: its cycle-start state at a speed.
+
+    At speeds with more than one steady response, which one a twin lands on depends on where
+    it starts; close_loop writes the one the recording showed, and the twin (comparator, sim,
+    the next close_loop) starts there. rpm; x0 in integrate's state order (rad, rad/s)."""
+
+    rpm: float
+    x0: tuple[float, ...]
+    origin: str = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"rpm": self.rpm, "origin": self.origin, "x0": list(self.x0)}
+
+
 @dataclass(frozen=True)
 class Machine:
     """The nominal machine (and its variants): inertias kg m^2, stiffnesses N m/rad, torques N m."""
@@ -68,6 +87,7 @@ class Machine:
     operating_speeds_rpm: tuple[float, ...] = (160.0, 400.0)
     rigid_drive: bool = False  # the paper's 3-DOF variant: camshaft at exactly nominal speed
     extra: dict[str, Any] = field(default_factory=dict, compare=False)
+    responses: tuple[Response, ...] = field(default=(), compare=False)
 
     def with_(self, **changes: Any) -> Machine:
         """A copy with some fields changed, validated again."""
@@ -93,6 +113,7 @@ class Machine:
             **({"rigid_drive": True} if self.rigid_drive else {}),
             **({"effect": self.extra["effect"]} if "effect" in self.extra else {}),
             **({"effects": self.extra["effects"]} if self.extra.get("effects") else {}),
+            **({"responses": [r.to_dict() for r in self.responses]} if self.responses else {}),
         }
 
 
@@ -173,6 +194,29 @@ def parse_cam_law(raw: Any) -> CamLaw:
     return CamLaw(tuple(segs))
 
 
+def parse_responses(raw: Any) -> tuple[Response, ...]:
+    """`responses:` of a machine file -> Responses (absent or null: none)."""
+    if raw is None:
+        return ()
+    if not isinstance(raw, list):
+        raise ConfigError("responses: expected a list")
+    out = []
+    for i, r in enumerate(raw):
+        where = f"responses[{i}]"
+        rpm = _num(r, "rpm", where)
+        if rpm <= 0:
+            raise ConfigError(f"{where}.rpm: must be > 0, got {rpm}")
+        x0 = r.get("x0")
+        if not isinstance(x0, list) or len(x0) != STATE_SIZE:
+            raise ConfigError(f"{where}.x0: expected a list of {STATE_SIZE} numbers")
+        xs = tuple(_num({"x": v}, "x", f"{where}.x0[{k}]") for k, v in enumerate(x0))
+        origin = r.get("origin", "")
+        if not isinstance(origin, str):
+            raise ConfigError(f"{where}.origin: expected text, got {origin!r}")
+        out.append(Response(rpm, xs, origin))
+    return tuple(out)
+
+
 def machine_from_dict(d: Any) -> Machine:
     """Parse the YAML layout of config/machine.yaml into a validated Machine."""
     if not isinstance(d, dict):
@@ -201,6 +245,7 @@ def machine_from_dict(d: Any) -> Machine:
         operating_speeds_rpm=tuple(float(s) for s in speeds),
         rigid_drive=bool(d.get("rigid_drive", False)),
         extra={k: d[k] for k in ("effect", "effects") if d.get(k) is not None},
+        responses=parse_responses(d.get("responses")),
     )
     _check_positive(m)
     from .effects import from_machine  # the effects a file carries are validated with it

@@ -21,8 +21,8 @@ import numpy as np
 
 from ..model import dynamics as d
 from ..model import effects
-from ..model.branches import Branch, find_branches
-from ..model.integrate import C, cycle_change
+from ..model.branches import Branch, carried_start, find_branches
+from ..model.integrate import C, cycle_change, steady_state
 from ..model.machine import Machine
 
 REPEATS = 0.02  # consecutive cycles within 2 %: the cycle repeats (the chunked twin's own
@@ -42,9 +42,15 @@ def machine_at(m: Machine, rpm: float,
 
 
 def steadiest_start(m: Machine, rpm: float, J2: float | None = None) -> np.ndarray:
-    """The cycle-start state of the steadiest steady response at rpm (the branch the
-    comparator's twin uses): where a twin of a running machine starts, not from rest."""
+    """The cycle-start state of the response the comparator's twin uses at rpm: the one the
+    machine file says the machine runs on where that repeats, else the steadiest. Where a twin
+    of a running machine starts, not from rest."""
     m2, p, tab = machine_at(m, rpm, J2)
+    carried = carried_start(m2, rpm)
+    if carried is not None:
+        ss = steady_state(m2, rpm, p=p, tab=tab, x0=carried[1])
+        if ss.periodic:
+            return ss.x0
     return find_branches(m2, rpm, p, tab)[0].x0
 
 

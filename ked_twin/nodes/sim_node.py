@@ -185,8 +185,9 @@ class SimNode(Node):
         if g("flywheel_inertia").value != J2:
             self.runner.set_J2(float(g("flywheel_inertia").value))
         self.add_on_set_parameters_callback(owned_by(self, self.params_node, RUNTIME))
-        # start on the machine's steady cycle (the steadiest branch, as the comparator's twin),
-        # not from rest: the 6 Hz mode takes a minute to settle
+        # start on the machine's steady cycle (the response its file carries where that
+        # repeats, else the steadiest: the comparator's twin's), not from rest: the 6 Hz mode
+        # takes a minute to settle
         self.runner.sim.set_state(steadiest_start(
             self.machine, rpm0, float(self.runner.sim.p[d.J2])), 0.0)
         self.watch = BranchWatch(self.machine, self.n_cycle)

@@ -9,11 +9,13 @@ import sys
 import numpy as np
 import pytest
 
+from ked_twin.analysis.compare import twin_cycle
 from ked_twin.close_loop import main
+from ked_twin.model.branches import CARRIED
 from ked_twin.model.effects import NAMES, Effect
 from ked_twin.model.machine import load_machine
 from ked_twin.plant.bagio import write_bag
-from ked_twin.plant.plant import PlantConfig, simulate
+from ked_twin.plant.plant import PlantConfig, simulate, steady_cycle
 from ked_twin.plant.spec import load as load_plant
 
 from .effect_cases import draw_case, parameters_off
@@ -86,6 +88,13 @@ def test_two_effects_on_the_response_the_machine_is_on(tmp_path):
     assert r["error_after"]["nrmse"] < 0.01, r["error_after"]
     used = r["branch"]["with_effects"][0]
     assert used and used[0]["used"].startswith("flank: "), r["branch"]
+    # the machine file carries that response: the comparator's twin runs on it
+    m = load_machine(tmp_path / "rec.machine.yaml")
+    assert [x.origin for x in m.responses] == [used[0]["used"]]
+    twin = twin_cycle(m, r["speed_rpm"])
+    plant = steady_cycle(396.3576, [e.to_dict() for e in effects], n=720).a_t / m.R_a
+    err = twin.at(np.arange(720) / 720 * twin.period) - plant
+    assert np.sqrt(np.mean(err**2) / np.mean(plant**2)) < 0.01
 
 
 def test_nominal_recording_names_nothing(tmp_path):
@@ -337,6 +346,8 @@ def test_the_loop_can_be_iterated(tmp_path):
     assert second["error_before"]["nrmse"] == pytest.approx(first["error_after"]["nrmse"],
                                                              rel=0.05)
     assert second["effects"] == []
+    # started where the first run left the machine: the response its file carries
+    assert second["branch"]["used"][0].startswith(CARRIED), second["branch"]
 
 
 @pytest.mark.slow

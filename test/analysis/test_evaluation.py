@@ -105,3 +105,36 @@ def test_a_rebranched_model_is_solved_from_the_other_response():
     plant = steady_cycle(RPM_TWO, [e.to_dict() for e in TWO], n=720).a_t / ev.m.R_a
     assert _nrmse(after, plant) < 0.01 < 0.03 < _nrmse(before, plant)
     assert _nrmse(ev.finer().predict(TWO), after) < 0.01  # the finer twin follows
+
+
+def test_the_twin_starts_on_the_response_its_machine_file_carries():
+    """A machine file with these two effects and the plant's response (a belt on its other
+    flanks) at 396.36 rpm: the comparator's twin (twin_cycle) and the sim's start
+    (steadiest_start) run on that response, within 1 % of the plant's steady cycle, where
+    without it they take the steadiest, 4 % off; a file's response more than 3 % away is not
+    a start."""
+    from ked_twin.analysis.compare import twin_cycle
+    from ked_twin.model import effects as fx
+    from ked_twin.model.branches import CARRIED, carried_start, find_branches
+    from ked_twin.model.integrate import steady_state
+    from ked_twin.model.machine import Response, machine_from_dict
+    from ked_twin.nodes.branch_watch import steadiest_start
+    from ked_twin.plant.plant import steady_cycle
+
+    m = fx.machine_with_effects(nominal(), TWO)
+    m2, p, nodes = fx.apply(m, RPM_TWO, TWO)
+    rigid = steady_state(m2, RPM_TWO, p=p, tab=nodes).x0
+    plant = steady_cycle(RPM_TWO, [e.to_dict() for e in TWO], n=720).a_t / m.R_a
+    tau = np.arange(720) / 720 * 60.0 / RPM_TWO
+    bs = find_branches(m2, RPM_TWO, p, nodes, workers=2, flanks_of=rigid)
+    other = min(bs, key=lambda b: _nrmse(twin_cycle(m2, RPM_TWO, p, nodes, b.x0).at(tau),
+                                         plant))
+    carrying = machine_from_dict(m.with_(responses=(Response(396.36, tuple(other.x0),
+                                                             other.origin),)).to_dict())
+    assert _nrmse(twin_cycle(carrying, RPM_TWO).at(tau), plant) < 0.01
+    assert _nrmse(twin_cycle(m, RPM_TWO).at(tau), plant) > 0.03
+    sim = twin_cycle(m2, RPM_TWO, p, nodes, steadiest_start(carrying, RPM_TWO))
+    assert _nrmse(sim.at(tau), plant) < 0.01
+    origin, _ = carried_start(carrying, RPM_TWO)
+    assert origin.startswith(CARRIED) and other.origin in origin
+    assert carried_start(carrying, 0.97 * 396.36) is None

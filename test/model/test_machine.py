@@ -5,7 +5,13 @@ import copy
 import pytest
 import yaml
 
-from ked_twin.model.machine import DEFAULT_CONFIG, ConfigError, load_machine, machine_from_dict
+from ked_twin.model.machine import (
+    DEFAULT_CONFIG,
+    ConfigError,
+    Response,
+    load_machine,
+    machine_from_dict,
+)
 
 RAW = yaml.safe_load(DEFAULT_CONFIG.read_text())
 
@@ -19,6 +25,36 @@ def test_nominal_loads_with_table1_values():
 def test_round_trip():
     m = load_machine()
     assert machine_from_dict(m.to_dict()) == m
+
+
+def test_a_response_the_file_carries_round_trips():
+    """The steady response close_loop found the machine on (its cycle-start state at a speed)
+    survives the YAML, as the numbers it was written with."""
+    r = Response(396.3576, tuple(0.1 * k + 1e-9 for k in range(10)), "flank: alpha1 moved +2.5")
+    m = load_machine().with_(responses=(r,))
+    back = machine_from_dict(yaml.safe_load(yaml.safe_dump(m.to_dict())))
+    assert back.responses == (r,)
+    assert load_machine().responses == ()
+
+
+RESPONSE = {"rpm": 300.0, "x0": [0.0] * 10, "origin": "run-up from rest"}
+
+
+@pytest.mark.parametrize("bad,field", [
+    ({"rpm": -1.0}, r"responses\[0\]\.rpm"),
+    ({"rpm": "fast"}, r"responses\[0\]\.rpm"),
+    ({"x0": [0.0] * 9}, r"responses\[0\]\.x0"),
+    ({"x0": [0.0] * 9 + [float("nan")]}, r"responses\[0\]\.x0\[9\]"),
+    ({"origin": 3}, r"responses\[0\]\.origin"),
+])
+def test_a_bad_response_names_its_field(bad, field):
+    d = copy.deepcopy(RAW)
+    d["responses"] = [{**RESPONSE, **bad}]
+    with pytest.raises(ConfigError, match=field):
+        machine_from_dict(d)
+    d["responses"] = {"rpm": 300.0}
+    with pytest.raises(ConfigError, match="responses: expected a list"):
+        machine_from_dict(d)
 
 
 def _broken(mutate):
