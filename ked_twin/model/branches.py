@@ -163,9 +163,12 @@ def _start_jobs(m: Machine, rpm: float, p, tab, seed: int, neighbours: tuple[flo
                          steps_per_period=spp).x0
         yield f"continued from {r:g} rpm", transient(m, rpm, x, 10.0, p, tab, spp)
 
-    carried = carried_start(m, rpm)
-    jobs = [rigid, from_rest, *(partial(continued, r) for r in neighbours if r > 0)]
-    return [partial(iter, [carried]), *jobs] if carried is not None else jobs
+    def file_says():
+        start = carried_start(m, rpm)
+        if start is not None:
+            yield start
+
+    return [file_says, rigid, from_rest, *(partial(continued, r) for r in neighbours if r > 0)]
 
 
 def find_branches(m: Machine, rpm: float, p: np.ndarray | None = None,
