@@ -162,11 +162,16 @@ SCALAR_FINE = 9  # points of a linear drift's fine grid over the coarse grid's b
 
 
 def fit_scalar(ev: FitView, target: np.ndarray, name: str, log: bool = True,
-               n_grid: int = 8) -> dict[str, float]:
+               n_grid: int = 8, brackets: int = 1) -> dict[str, float]:
     """A drifted parameter of the machine: a grid over its range, then, over the best point's
     bracket, a bounded search (log) or a smoothed fine grid (_smoothed_minimum, linear), and
     another over a quarter of the bracket round its answer, where the response is nearer a
-    quadratic (at 334.5 rpm Mf2 2.31 after the first, 2.17 after the second, the truth 2.18)."""
+    quadratic (at 334.5 rpm Mf2 2.31 after the first, 2.17 after the second, the truth 2.18).
+    brackets: log only, the bounded search in each of the grid's best few local minima, and
+    once more round the best answer over a quarter of a grid step (a resonance makes a narrow
+    hole: at 395 rpm a flywheel of 0.163 kg m^2 leaves 0.005 at the truth and 0.59-0.77 from
+    5 % either side, and the grid's best was a shallow 0.63 at 0.04; at 391 rpm the hole is
+    1 % wide, and the search over the whole bracket stopped 0.5 % off, at 0.038)."""
     (pname, (lo, hi)), = bounds(name).items()
     lo_g = max(lo, 1e-5) if log else lo
 
@@ -181,10 +186,20 @@ def fit_scalar(ev: FitView, target: np.ndarray, name: str, log: bool = True,
         v = _smoothed_minimum(ev, target, name, pname, a, b)
         w = 0.25 * (b - a)
         return {pname: _smoothed_minimum(ev, target, name, pname, max(v - w, lo), min(v + w, hi))}
-    r = minimize_scalar(lambda u: cost(math.exp(u)), bounds=(math.log(a), math.log(b)),
-                        method="bounded", options={"xatol": 1e-3, "maxiter": 14})
-    v = math.exp(r.x)
-    return {pname: float(v if cost(v) <= costs[i] else grid[i])}
+    minima = sorted((k for k in range(n_grid)
+                     if costs[k] <= min(costs[max(k - 1, 0)], costs[min(k + 1, n_grid - 1)])),
+                    key=lambda k: costs[k])[:brackets]
+    def search(a: float, b: float) -> tuple[float, float]:
+        r = minimize_scalar(lambda u: cost(math.exp(u)), bounds=(math.log(a), math.log(b)),
+                            method="bounded", options={"xatol": 1e-3, "maxiter": 14})
+        return cost(math.exp(r.x)), math.exp(r.x)
+
+    best = min([(costs[i], float(grid[i])),
+                *(search(grid[max(k - 1, 0)], grid[min(k + 1, n_grid - 1)]) for k in minima)])
+    if brackets > 1:  # a hole 1 % wide in a bracket of 25 %: searched again round the answer
+        w = 0.25 * math.log(grid[1] / grid[0])
+        best = min(best, search(max(best[1] * math.exp(-w), lo_g), min(best[1] * math.exp(w), hi)))
+    return {pname: best[1]}
 
 
 def _smoothed_minimum(ev: FitView, target: np.ndarray, name: str, pname: str, a: float,
@@ -856,6 +871,11 @@ SCREENS: dict[str, Callable] = {
     "sensor_gravity": lambda ev, t: fit_gravity(ev, t),
 }
 
+# J2 moves the lowest mode through the cycle's harmonics: at the truth a hole 1-2 % wide between
+# walls (262.9 rpm: 0.005 at 0.1866 kg m^2, 1.07 and 1.03 at 0.171 and 0.208, 0.7 far off), that
+# a grid 4 % apart still has a point in (8 points, 47 % apart, missed it there and at 395.1 rpm)
+FLYWHEEL_GRID = 64
+
 # an effect's parameters whose cost can stay flat far beyond the covariance's reach: half the
 # span each moves over before the sse rises by a share (an edge in the dwell)
 SPANS: dict[str, Callable] = {"process_load": edge_spans}
@@ -869,7 +889,8 @@ FITTERS: dict[str, Callable] = {
     "process_load": fit_process_load,
     "cam_profile_error": fit_profile,
     "belt_meshing": fit_meshing,
-    "flywheel_change": lambda ev, t: fit_scalar(ev, t, "flywheel_change"),
+    "flywheel_change": lambda ev, t: fit_scalar(ev, t, "flywheel_change", n_grid=FLYWHEEL_GRID,
+                                                brackets=3),
     "belt_stiffness_loss": lambda ev, t: fit_scalar(ev, t, "belt_stiffness_loss"),
     "friction_increase": lambda ev, t: fit_scalar(ev, t, "friction_increase", log=False),
 }

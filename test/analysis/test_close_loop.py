@@ -49,6 +49,19 @@ def test_effect_is_found_and_fitted(tmp_path, name):
     assert not [c for c in r["candidates"] if "error" in c], r["candidates"]  # no fitter raised
 
 
+def test_a_flywheel_is_found_in_its_resonance_hole(tmp_path):
+    """J2 moves the lowest mode through the cycle's harmonics: at 395.1 rpm a flywheel of
+    0.1628 kg m^2 leaves 0.005 at the truth and 0.6-0.8 from 5 % either side (the rates'
+    seed-7 draw). The 8-point grid's best was 0.04 kg m^2, a speed ripple was named first and
+    the flywheel second; now it alone, within 1 %."""
+    rec = simulate(PlantConfig(rpm=395.0588, cycles=10, noise_rel=0.003, seed=134630),
+                   [{"name": "flywheel_change", "parameters": {"J2": 0.16278}}])
+    r = run(tmp_path, rec)
+    assert [e["name"] for e in r["effects"]] == ["flywheel_change"], r["effects"]
+    assert r["effect"]["parameters"]["J2"] == pytest.approx(0.16278, rel=0.01)
+    assert r["error_after"]["nrmse"] < 0.02, r["error_after"]
+
+
 @pytest.mark.slow
 @pytest.mark.release  # 2-3 min; CI has this pair's shake (test_selection) and the bump with
 def test_two_effects_at_once_are_both_found_and_fitted(tmp_path):  # friction (below)
