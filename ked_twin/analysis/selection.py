@@ -30,7 +30,7 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 
 from ..model import effects as fx
-from ..model.branches import SAME_BRANCH, Branch, find_branches
+from ..model.branches import SAME_BRANCH, Branch, flank_branches
 from ..model.effects import Effect, Effects
 from ..model.integrate import C, cycle_change
 from ..model.machine import Machine
@@ -594,8 +594,8 @@ def other_branch(exps: list[Experiment], effects: Effects, say: Callable[[str], 
             m2, p, nodes = fx.apply(ev.m, e.rpm, ev.own + sized)
             best = None
             here = ev.rows(model)[:, C["ddgamma5"]]  # the response the solves continue to
-            for b in find_branches(m2, e.rpm, p, nodes, spp=ev.steps, workers=workers,
-                                   flanks_of=ev.rows_state(model)):
+            for b in flank_branches(m2, e.rpm, ev.rows_state(model), p, nodes, spp=ev.steps,
+                                    workers=workers):
                 if (b.change > max(3 * e.spread, NO_REPEAT_SPREAD)
                         or cycle_change(b.mean_accel, here) <= SAME_BRANCH):
                     continue

@@ -171,24 +171,10 @@ def _start_jobs(m: Machine, rpm: float, p, tab, seed: int, neighbours: tuple[flo
     return [file_says, rigid, from_rest, *(partial(continued, r) for r in neighbours if r > 0)]
 
 
-def find_branches(m: Machine, rpm: float, p: np.ndarray | None = None,
-                  tab: np.ndarray | None = None, seed: int = 0,
-                  neighbours: tuple[float, ...] | None = None,
-                  check_cycles: int = 6, spp: float = STEPS_PER_PERIOD,
-                  workers: int = 1, flanks_of: np.ndarray | None = None) -> list[Branch]:
-    """The distinct steady responses of machine m at rpm, periodic ones first, then by change.
-
-    spp: integration steps per period of the highest mode (integrate.STEPS_PER_PERIOD).
-    workers: threads the starts are solved on (the kernels release the GIL); the branches
-    and their order are the same for any number. Where none of those starts repeats, each
-    belt is also started on its other flanks (flank_starts) from the best response they found,
-    unless friction creeps (there a belt's place in its gap is the balance of creep, not the
-    flank it was thrown on, and the flanks' solves cost a minute a speed). flanks_of: instead
-    of all that, only the belts of this state on their other flanks (another response of a
-    machine one of whose is known: a fit's settled state)."""
-    if neighbours is None:
-        neighbours = (rpm - 15.0, rpm + 15.0)
-
+def _solver(m: Machine, rpm: float, p, tab, check_cycles: int, spp: float, workers: int
+            ) -> Callable[[list], list[Branch]]:
+    """Solve start jobs (each yielding (origin, start state)) on `workers` threads (the kernels
+    release the GIL), their branches in the jobs' order whichever finishes first."""
     def solve(job) -> list[Branch]:
         return [Branch(steady_state(m, rpm, p=p, tab=tab, x0=x, check_cycles=check_cycles,
                                     steps_per_period=spp), origin) for origin, x in job()]
@@ -199,14 +185,41 @@ def find_branches(m: Machine, rpm: float, p: np.ndarray | None = None,
                 return [b for bs in pool.map(solve, jobs) for b in bs]
         return [b for j in jobs for b in solve(j)]
 
-    if flanks_of is not None:
-        return _distinct([], solve_all(_flank_jobs(m, flanks_of)))
+    return solve_all
+
+
+def find_branches(m: Machine, rpm: float, p: np.ndarray | None = None,
+                  tab: np.ndarray | None = None, seed: int = 0,
+                  neighbours: tuple[float, ...] | None = None,
+                  check_cycles: int = 6, spp: float = STEPS_PER_PERIOD,
+                  workers: int = 1) -> list[Branch]:
+    """The distinct steady responses of machine m at rpm, periodic ones first, then by change.
+
+    spp: integration steps per period of the highest mode (integrate.STEPS_PER_PERIOD).
+    workers: threads the starts are solved on; the branches and their order are the same for
+    any number. Where none of those starts repeats, each belt is also started on its other
+    flanks (flank_branches) from the best response they found, unless friction creeps (there a
+    belt's place in its gap is the balance of creep, not the flank it was thrown on, and the
+    flanks' solves cost a minute a speed)."""
+    if neighbours is None:
+        neighbours = (rpm - 15.0, rpm + 15.0)
+    solve_all = _solver(m, rpm, p, tab, check_cycles, spp, workers)
     found = _distinct([], solve_all(_start_jobs(m, rpm, p, tab, seed, neighbours, spp)))
     creeps = (d.creep_scale(m, rpm) if p is None else p[d.VS]) > 0.0
     if found[0].periodic or creeps:
         return found
     # none repeats: the belts of the best response found, each on its other flanks
     return _distinct(found, solve_all(_flank_jobs(m, found[0].x0)))
+
+
+def flank_branches(m: Machine, rpm: float, x: np.ndarray, p: np.ndarray | None = None,
+                   tab: np.ndarray | None = None, check_cycles: int = 6,
+                   spp: float = STEPS_PER_PERIOD, workers: int = 1) -> list[Branch]:
+    """The distinct steady responses reached from the cycle-start state x with each belt on
+    its other flanks (flank_starts), as find_branches orders them: another response of a
+    machine one of whose is known (a fit's settled state)."""
+    solve_all = _solver(m, rpm, p, tab, check_cycles, spp, workers)
+    return _distinct([], solve_all(_flank_jobs(m, x)))
 
 
 def _flank_jobs(m: Machine, x: np.ndarray) -> list[Callable[[], Iterator[tuple[str, np.ndarray]]]]:

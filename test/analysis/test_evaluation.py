@@ -83,15 +83,15 @@ def test_a_rebranched_model_is_solved_from_the_other_response():
     """After rebranch, the model with the effects (and any model holding their kinds) is
     solved from the other response's state and stays on it; a model without them is not."""
     from ked_twin.model import effects as fx
-    from ked_twin.model.branches import find_branches
+    from ked_twin.model.branches import flank_branches
     from ked_twin.plant.plant import steady_cycle
 
     ev = Evaluator(nominal(), RPM_TWO, 720)
     before = ev.predict(TWO)
     lone = ev.predict(TWO[1:])
     m2, p, nodes = fx.apply(ev.m, RPM_TWO, TWO)
-    bs = find_branches(m2, RPM_TWO, p, nodes, spp=evaluation.STEPS, workers=2,
-                       flanks_of=ev.rows_state(TWO))
+    bs = flank_branches(m2, RPM_TWO, ev.rows_state(TWO), p, nodes, spp=evaluation.STEPS,
+                        workers=2)
     other = [b for b in bs if b.periodic and _nrmse(ev.measured(TWO, b.steady.cycle), before)
              > 0.02]
     assert other, [(b.origin, b.change) for b in bs]
@@ -115,7 +115,7 @@ def test_the_twin_starts_on_the_response_its_machine_file_carries():
     a start."""
     from ked_twin.analysis.compare import twin_cycle
     from ked_twin.model import effects as fx
-    from ked_twin.model.branches import CARRIED, carried_start, find_branches
+    from ked_twin.model.branches import CARRIED, carried_start, flank_branches
     from ked_twin.model.integrate import steady_state
     from ked_twin.model.machine import Response, machine_from_dict
     from ked_twin.nodes.branch_watch import steadiest_start
@@ -126,7 +126,7 @@ def test_the_twin_starts_on_the_response_its_machine_file_carries():
     rigid = steady_state(m2, RPM_TWO, p=p, tab=nodes).x0
     plant = steady_cycle(RPM_TWO, [e.to_dict() for e in TWO], n=720).a_t / m.R_a
     tau = np.arange(720) / 720 * 60.0 / RPM_TWO
-    bs = find_branches(m2, RPM_TWO, p, nodes, workers=2, flanks_of=rigid)
+    bs = flank_branches(m2, RPM_TWO, rigid, p, nodes, workers=2)
     other = min(bs, key=lambda b: _nrmse(twin_cycle(m2, RPM_TWO, p, nodes, b.x0).at(tau),
                                          plant))
     carrying = machine_from_dict(m.with_(responses=(Response(396.36, tuple(other.x0),
