@@ -614,14 +614,29 @@ def _windows(S: np.ndarray, r: np.ndarray, t_hi: float, width: int
     return cands
 
 
+JUMP_PAIRS = 5  # the residual's largest jumps whose pairs are windows of a load's start,
+JUMP_PAIRS_APART = 10.0  # deg apart
+
+
 def _load_start(ev: FitView, target: np.ndarray, windows: list[tuple[float, dict]]
                 ) -> list[tuple[float, dict[str, float]]]:
     """The screen's leading windows (and their edges moved onto the residual's jumps, where
-    the edges step the acceleration) on the full model, as (sse, parameters), best first."""
+    the edges step the acceleration), and the windows between two of the largest jumps, each
+    sized on its own response, on the full model, as (sse, parameters), best first. A large
+    load does not superpose from its sectors: at 363.8 rpm, 2.73 N m over 287-13 deg, the
+    screen's best were 135 deg wide at 0.3 N m and the fit stopped at 0.64 N m over 275-25 deg
+    (0.055 NRMSE), while the residual jumps at both true edges and the response along that
+    window is linear in its torque."""
     top = _dedupe([p for _, p in windows], ("from_deg", "to_deg"), 5.0, 6)
-    jumps = _jumps(target - ev.nominal, ev.alpha2)
+    r = target - ev.nominal
+    jumps = _jumps(r, ev.alpha2)
     top += [{**p, e: j} for p in top[:3] for e in ("from_deg", "to_deg") for j in jumps
             if abs((j - p[e] + 180) % 360 - 180) < 30]
+    t_hi = bounds("process_load")["torque"][1]
+    edges = _jumps(r, ev.alpha2, JUMP_PAIRS, JUMP_PAIRS_APART)  # not one ringing's steps
+    top += [_sized(ev, r, _sized(ev, r, {"torque": 1.0, "from_deg": a, "to_deg": b}, t_hi),
+                   t_hi)  # twice: a large load's response grows faster than its torque
+            for a in edges for b in edges if 5.0 <= (b - a) % 360.0 <= 180.0]
     costs = [sse(ev, target, "process_load", p) for p in top]
     order = np.argsort(costs, kind="stable")
     return [(costs[i], top[i]) for i in order]
@@ -837,14 +852,14 @@ def fit_process_load(ev: FitView, target: np.ndarray) -> dict[str, float]:
     return q
 
 
-def _jumps(r: np.ndarray, alpha2: np.ndarray, k: int = 8) -> list[float]:
-    """Cam angles (deg) of the k largest steps of a residual, 3 degrees apart."""
+def _jumps(r: np.ndarray, alpha2: np.ndarray, k: int = 8, apart: float = 3.0) -> list[float]:
+    """Cam angles (deg) of the k largest steps of a residual, `apart` degrees apart."""
     dr = np.abs(np.roll(r, -1) - r)
     ang = np.degrees(alpha2)
     out: list[float] = []
     for i in np.argsort(dr)[::-1]:
         a = float(ang[(i + 1) % r.size])
-        if all(abs((a - b + 180) % 360 - 180) > 3.0 for b in out):
+        if all(abs((a - b + 180) % 360 - 180) > apart for b in out):
             out.append(a)
         if len(out) == k:
             break
@@ -873,7 +888,9 @@ SCREENS: dict[str, Callable] = {
 
 # J2 moves the lowest mode through the cycle's harmonics: at the truth a hole 1-2 % wide between
 # walls (262.9 rpm: 0.005 at 0.1866 kg m^2, 1.07 and 1.03 at 0.171 and 0.208, 0.7 far off), that
-# a grid 4 % apart still has a point in (8 points, 47 % apart, missed it there and at 395.1 rpm)
+# a grid 4 % apart still has a point in (8 points, 47 % apart, missed it there and at 395.1 rpm);
+# a dear stage (its solves near the walls settle slowly: 5.7 s at 266.9 rpm), run unless the
+# race's best is already at the stop
 FLYWHEEL_GRID = 64
 
 # an effect's parameters whose cost can stay flat far beyond the covariance's reach: half the
@@ -889,8 +906,9 @@ FITTERS: dict[str, Callable] = {
     "process_load": fit_process_load,
     "cam_profile_error": fit_profile,
     "belt_meshing": fit_meshing,
-    "flywheel_change": lambda ev, t: fit_scalar(ev, t, "flywheel_change", n_grid=FLYWHEEL_GRID,
-                                                brackets=3),
+    "flywheel_change": lambda ev, t: (
+        fit_scalar(ev, t, "flywheel_change", n_grid=FLYWHEEL_GRID, brackets=3)
+        if dear("the flywheel's fine grid") else fit_scalar(ev, t, "flywheel_change")),
     "belt_stiffness_loss": lambda ev, t: fit_scalar(ev, t, "belt_stiffness_loss"),
     "friction_increase": lambda ev, t: fit_scalar(ev, t, "friction_increase", log=False),
 }

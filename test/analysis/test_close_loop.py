@@ -62,6 +62,23 @@ def test_a_flywheel_is_found_in_its_resonance_hole(tmp_path):
     assert r["error_after"]["nrmse"] < 0.02, r["error_after"]
 
 
+def test_a_large_load_is_found_between_the_residuals_jumps(tmp_path):
+    """2.73 N m over 287-13 deg at 363.8 rpm (the rates' seed-5 draw) does not superpose from
+    its 5-degree sectors: the screen's best windows were 135 deg wide at 0.3 N m and the fit
+    stopped at 0.64 N m over 275-25 deg, 0.055 NRMSE. The residual jumps at both true edges:
+    that window, sized on its own response, is a start, and the fit reaches the truth."""
+    load = {"torque": 2.7337, "from_deg": 287.077, "to_deg": 13.423}
+    rec = simulate(PlantConfig(rpm=363.8059, cycles=10, noise_rel=0.003, seed=734314),
+                   [{"name": "process_load", "parameters": load}])
+    r = run(tmp_path, rec)
+    assert [e["name"] for e in r["effects"]] == ["process_load"], r["effects"]
+    got = r["effect"]["parameters"]
+    assert got["torque"] == pytest.approx(load["torque"], rel=0.05), got
+    for k in ("from_deg", "to_deg"):
+        assert abs((got[k] - load[k] + 180.0) % 360.0 - 180.0) < 2.0, got
+    assert r["error_after"]["nrmse"] < 0.02, r["error_after"]
+
+
 @pytest.mark.slow
 @pytest.mark.release  # 2-3 min; CI has this pair's shake (test_selection) and the bump with
 def test_two_effects_at_once_are_both_found_and_fitted(tmp_path):  # friction (below)
