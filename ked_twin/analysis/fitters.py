@@ -494,6 +494,35 @@ def fit_profile(ev: FitView, target: np.ndarray) -> dict[str, float]:
             if sse(ev, target, "cam_profile_error", q2) < sse(ev, target, "cam_profile_error",
                                                               q):
                 q = q2
+    return _wide_centre(ev, target, q, top)
+
+
+PROFILE_WIDE_DEG = 20.0  # a fit short of the floor has each sign's best start's centre scanned
+
+
+def _wide_centre(ev: FitView, target: np.ndarray, q: dict[str, float],
+                 top: list[dict[str, float]]) -> dict[str, float]:
+    """Where the refined bump or dent is still worth another start, the best screened start of
+    each sign with its centre scanned every degree over PROFILE_WIDE_DEG either way (height
+    and width as screened), each sign's best point refined, kept where better. A large dent
+    does not answer as its linear response does, and its cost is a hole a few degrees wide:
+    at 370.4 rpm a 1.9 mrad dent at 103.4 deg, 22 deg wide, leaves 0.005 and 0.13-0.2 from
+    3 deg either side; the screen's nearest dent was at 87.8 deg, refined to 86.5 (0.25), and
+    a bump at 94.9 deg was taken (0.061)."""
+    cost = sse(ev, target, "cam_profile_error", q)
+    if not _worth_another(ev, target, cost, "the bump's wide centre scan"):
+        return q
+    for sign in (1.0, -1.0):
+        start = next((t for t in top if t["height"] * sign > 0.0), None)
+        if start is None:
+            continue
+        scanned = [{**start, "center_deg": float(c % 360.0)} for c in start["center_deg"]
+                   + np.arange(-PROFILE_WIDE_DEG, PROFILE_WIDE_DEG + 0.1)]
+        costs = [sse(ev, target, "cam_profile_error", t) for t in scanned]
+        q2 = _refine_profile(ev, target, scanned[int(np.argmin(costs))])
+        c2 = sse(ev, target, "cam_profile_error", q2)
+        if c2 < cost:
+            q, cost = q2, c2
     return q
 
 
@@ -615,28 +644,45 @@ def _windows(S: np.ndarray, r: np.ndarray, t_hi: float, width: int
 
 
 JUMP_PAIRS = 5  # the residual's largest jumps whose pairs are windows of a load's start,
-JUMP_PAIRS_APART = 10.0  # deg apart
+JUMP_PAIRS_APART = 10.0  # deg apart, where the fit is still
+JUMP_PAIRS_OVER = 2.0    # this many times the floor (NRMSE)
+
+
+def _jump_windows(ev: FitView, target: np.ndarray, q: dict[str, float], t_hi: float
+                  ) -> dict[str, float]:
+    """Where the refined load still leaves JUMP_PAIRS_OVER x the floor: the windows between two
+    of the residual's largest jumps, each sized twice on its own response, the best refined,
+    kept where better. A large load does not superpose from its sectors: at 363.8 rpm,
+    2.73 N m over 287-13 deg, the screen's best were 135 deg wide at 0.3 N m and the fit
+    stopped at 0.64 N m over 275-25 deg (0.055 NRMSE, 2.9x the floor), while the residual
+    jumps at both true edges and the response along that window grows with its torque. Those
+    solves settle slowly at low speed (18 s at 124.7 rpm), hence only there."""
+    cost = sse(ev, target, "process_load", q)
+    if not (cost > (JUMP_PAIRS_OVER * ev.floor) ** 2 * float(target @ target)
+            and _removes_half(ev, target, cost) and dear("the load's jump windows")):
+        return q
+    r = target - ev.nominal
+    edges = _jumps(r, ev.alpha2, JUMP_PAIRS, JUMP_PAIRS_APART)  # not one ringing's steps
+    wins = [_sized(ev, r, _sized(ev, r, {"torque": 1.0, "from_deg": a, "to_deg": b}, t_hi),
+                   t_hi)  # twice: a large load's response grows faster than its torque
+            for a in edges for b in edges if 5.0 <= (b - a) % 360.0 <= 180.0]
+    if not wins:
+        return q
+    costs = [sse(ev, target, "process_load", w) for w in wins]
+    if min(costs) >= cost:
+        return q
+    q2 = _load_local(ev, target, wins[int(np.argmin(costs))], t_hi)
+    return q2 if sse(ev, target, "process_load", q2) < cost else q
 
 
 def _load_start(ev: FitView, target: np.ndarray, windows: list[tuple[float, dict]]
                 ) -> list[tuple[float, dict[str, float]]]:
     """The screen's leading windows (and their edges moved onto the residual's jumps, where
-    the edges step the acceleration), and the windows between two of the largest jumps, each
-    sized on its own response, on the full model, as (sse, parameters), best first. A large
-    load does not superpose from its sectors: at 363.8 rpm, 2.73 N m over 287-13 deg, the
-    screen's best were 135 deg wide at 0.3 N m and the fit stopped at 0.64 N m over 275-25 deg
-    (0.055 NRMSE), while the residual jumps at both true edges and the response along that
-    window is linear in its torque."""
+    the edges step the acceleration) on the full model, as (sse, parameters), best first."""
     top = _dedupe([p for _, p in windows], ("from_deg", "to_deg"), 5.0, 6)
-    r = target - ev.nominal
-    jumps = _jumps(r, ev.alpha2)
+    jumps = _jumps(target - ev.nominal, ev.alpha2)
     top += [{**p, e: j} for p in top[:3] for e in ("from_deg", "to_deg") for j in jumps
             if abs((j - p[e] + 180) % 360 - 180) < 30]
-    t_hi = bounds("process_load")["torque"][1]
-    edges = _jumps(r, ev.alpha2, JUMP_PAIRS, JUMP_PAIRS_APART)  # not one ringing's steps
-    top += [_sized(ev, r, _sized(ev, r, {"torque": 1.0, "from_deg": a, "to_deg": b}, t_hi),
-                   t_hi)  # twice: a large load's response grows faster than its torque
-            for a in edges for b in edges if 5.0 <= (b - a) % 360.0 <= 180.0]
     costs = [sse(ev, target, "process_load", p) for p in top]
     order = np.argsort(costs, kind="stable")
     return [(costs[i], top[i]) for i in order]
@@ -829,6 +875,7 @@ def fit_process_load(ev: FitView, target: np.ndarray) -> dict[str, float]:
         return starts[0][1]
     q = _other_basin(ev, target, starts, _load_local(ev, target, starts[0][1], t_hi), t_hi)
     q = _wide_edges(ev, target, q, t_hi)
+    q = _jump_windows(ev, target, q, t_hi)
     view, cost = ev, sse(ev, target, "process_load", q)
     d0 = ev.offset_deg
     views = {float(d): ev.shifted(d0 + float(d)) for d in LOAD_OFFSETS_DEG if d != 0.0}

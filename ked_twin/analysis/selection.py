@@ -240,7 +240,9 @@ class _Round:
             return list(pool.map(fn, items))
 
     def _refit(self, which: Callable[[Candidate], bool]) -> None:
-        again = [c for c in self.fits if c.skipped and which(c)]
+        self._refit_these([c for c in self.fits if c.skipped and which(c)])
+
+    def _refit_these(self, again: list[Candidate]) -> None:
         full = self._map(lambda c: fit_candidate(self.exps, c.name, self.base), again)
         redone = {c.name: _after(c, f) for c, f in zip(again, full, strict=True)}
         self.fits = [redone.get(c.name, c) for c in self.fits]
@@ -254,12 +256,18 @@ class _Round:
         return self.fits
 
     def complete(self, best: float = math.inf) -> list[Candidate]:
-        """The candidates, every one still in the race against the round's best first pass and
-        `best` (select nrmse) fitted in full; the others keep their first pass."""
+        """The candidates, every one still in the race against the round's best so far and
+        `best` (select nrmse) fitted in full, the leading first passes first (as many as there
+        are workers), the race judged again after them; the others keep their first pass. A
+        cam dent's first pass left 0.069 at 305 rpm and held every other candidate in the race;
+        in full it leaves 0.004, and a flywheel's fine grid (4.5 s) is not needed."""
         if not self._done and self.floor2 is not None:
             floor2 = self.floor2
-            best = min([best, *(c.select_nrmse for c in self.fits if c.error is None)])
-            self._refit(lambda c: _in_race(c, best, floor2))
+            pending = sorted((c for c in self.fits if c.skipped and c.error is None),
+                             key=lambda c: c.select_nrmse)
+            for batch in (slice(0, self.workers), slice(self.workers, None)):
+                best = min([best, *(c.select_nrmse for c in self.fits if c.error is None)])
+                self._refit_these([c for c in pending[batch] if _in_race(c, best, floor2)])
             self._done = True
         return self.fits
 

@@ -79,6 +79,22 @@ def test_a_large_load_is_found_between_the_residuals_jumps(tmp_path):
     assert r["error_after"]["nrmse"] < 0.02, r["error_after"]
 
 
+def test_a_large_dent_is_found_in_its_narrow_hole(tmp_path):
+    """A 1.9 mrad dent at 103.4 deg, 22 deg wide, at 370.4 rpm (the rates' seed-10 draw):
+    it leaves 0.005 at the truth and 0.13-0.2 from 3 deg either side, and the screen's nearest
+    dent was 16 deg off; a bump at 94.9 deg was named (0.061). The centre scanned every degree
+    around each sign's best start finds it, the sign right."""
+    dent = {"height": -0.0019028, "center_deg": 103.422, "width_deg": 22.048}
+    rec = simulate(PlantConfig(rpm=370.4378, cycles=10, noise_rel=0.003, seed=82219),
+                   [{"name": "cam_profile_error", "parameters": dent}])
+    r = run(tmp_path, rec)
+    assert [e["name"] for e in r["effects"]] == ["cam_profile_error"], r["effects"]
+    got = r["effect"]["parameters"]
+    assert got["height"] == pytest.approx(dent["height"], rel=0.05), got
+    assert abs(got["center_deg"] - dent["center_deg"]) < 1.0, got
+    assert r["error_after"]["nrmse"] < 0.02, r["error_after"]
+
+
 @pytest.mark.slow
 @pytest.mark.release  # 2-3 min; CI has this pair's shake (test_selection) and the bump with
 def test_two_effects_at_once_are_both_found_and_fitted(tmp_path):  # friction (below)
