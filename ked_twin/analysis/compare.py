@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..model import effects
-from ..model.branches import carried_start, find_branches
+from ..model.branches import carried_steady, find_branches
 from ..model.integrate import C, steady_state
 from ..model.machine import Machine
 
@@ -63,19 +63,18 @@ def twin_cycle(m: Machine, rpm: float, p: np.ndarray | None = None,
                tab: np.ndarray | None = None, x0: np.ndarray | None = None) -> TwinCycle:
     """The steady cycle of machine m at rpm, as a TwinCycle aligned to the tachometer.
 
-    From x0 (a nearby speed's steady state: continuation, the way a machine changes speed),
-    else from the response the machine file says the machine runs on near rpm (close_loop
-    found it in a recording), when that repeats; otherwise the steadiest of the branches at
+    From the response the machine file says the machine runs on near rpm (close_loop found
+    it in a recording), else from x0 (a nearby speed's steady state: continuation, the way a
+    machine changes speed), whichever repeats first; otherwise the steadiest of the branches at
     that speed (model.branches), never simply the first response a shooting meets. An effect
     the machine file carries is applied (a measurement one changes what the sensor reads, not
     the rocker's motion compared here).
     """
     if p is None and tab is None:
         m, p, tab = effects.apply(m, rpm, effects.from_machine(m))
-    if x0 is None:
-        carried = carried_start(m, rpm)
-        x0 = None if carried is None else carried[1]
-    ss = steady_state(m, rpm, p=p, tab=tab, x0=x0) if x0 is not None else None
+    ss = carried_steady(m, rpm, p, tab)
+    if ss is None and x0 is not None:
+        ss = steady_state(m, rpm, p=p, tab=tab, x0=x0)
     if ss is None or not ss.periodic:
         ss = find_branches(m, rpm, p, tab)[0].steady
     tau, rows, _ = align_to_tacho(ss.cycle, rpm)

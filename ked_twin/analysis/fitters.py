@@ -34,9 +34,17 @@ TWO_PI = 2.0 * math.pi
 _SKIPPED: ContextVar[list[str] | None] = ContextVar("skipped", default=None)
 
 
+# stages that stay coarse inside coarse_drifts(), skipped without a note: a drift's fine grid,
+# where a pair scan refits the second effect at each size of the first
+COARSE_STAGES = frozenset({"the flywheel's fine grid"})
+_COARSE: ContextVar[bool] = ContextVar("coarse", default=False)
+
+
 def dear(stage: str) -> bool:
     """Whether a fitter may run its dear stage `stage` now: always, except inside first_pass(),
-    which notes the stage as skipped instead."""
+    which notes the stage as skipped instead, and for COARSE_STAGES inside coarse_drifts()."""
+    if stage in COARSE_STAGES and _COARSE.get():
+        return False
     skipped = _SKIPPED.get()
     if skipped is None:
         return True
@@ -53,6 +61,16 @@ def first_pass() -> Iterator[list[str]]:
         yield skipped
     finally:
         _SKIPPED.reset(token)
+
+
+@contextmanager
+def coarse_drifts() -> Iterator[None]:
+    """Within (in this thread): the COARSE_STAGES are skipped, as part of the fit."""
+    token = _COARSE.set(True)
+    try:
+        yield
+    finally:
+        _COARSE.reset(token)
 
 
 def sse(ev: FitView, target: np.ndarray, name: str, params: dict[str, float]) -> float:
@@ -192,11 +210,11 @@ def fit_scalar(ev: FitView, target: np.ndarray, name: str, log: bool = True,
     def search(a: float, b: float) -> tuple[float, float]:
         r = minimize_scalar(lambda u: cost(math.exp(u)), bounds=(math.log(a), math.log(b)),
                             method="bounded", options={"xatol": 1e-3, "maxiter": 14})
-        return cost(math.exp(r.x)), math.exp(r.x)
+        return float(r.fun), float(math.exp(r.x))
 
     best = min([(costs[i], float(grid[i])),
                 *(search(grid[max(k - 1, 0)], grid[min(k + 1, n_grid - 1)]) for k in minima)])
-    if brackets > 1:  # a hole 1 % wide in a bracket of 25 %: searched again round the answer
+    if brackets > 1:  # a hole 1 % wide in a bracket of 9 %: searched again round the answer
         w = 0.25 * math.log(grid[1] / grid[0])
         best = min(best, search(max(best[1] * math.exp(-w), lo_g), min(best[1] * math.exp(w), hi)))
     return {pname: best[1]}
@@ -643,9 +661,9 @@ def _windows(S: np.ndarray, r: np.ndarray, t_hi: float, width: int
     return cands
 
 
-JUMP_PAIRS = 5  # the residual's largest jumps whose pairs are windows of a load's start,
-JUMP_PAIRS_APART = 10.0  # deg apart, where the fit is still
-JUMP_PAIRS_OVER = 2.0    # this many times the floor (NRMSE)
+JUMP_PAIRS = 5           # the residual's largest jumps (JUMP_PAIRS_APART deg apart) whose
+JUMP_PAIRS_APART = 10.0  # pairs are windows of a load's start, where the refined load still
+JUMP_PAIRS_OVER = 2.0    # leaves this many times the floor (NRMSE)
 
 
 def _jump_windows(ev: FitView, target: np.ndarray, q: dict[str, float], t_hi: float
@@ -934,10 +952,11 @@ SCREENS: dict[str, Callable] = {
 }
 
 # J2 moves the lowest mode through the cycle's harmonics: at the truth a hole 1-2 % wide between
-# walls (262.9 rpm: 0.005 at 0.1866 kg m^2, 1.07 and 1.03 at 0.171 and 0.208, 0.7 far off), that
-# a grid 4 % apart still has a point in (8 points, 47 % apart, missed it there and at 395.1 rpm);
-# a dear stage (its solves near the walls settle slowly: 5.7 s at 266.9 rpm), run unless the
-# race's best is already at the stop
+# walls (262.9 rpm: 0.005 at 0.1866 kg m^2, 1.07 and 1.03 at 0.171 and 0.208, 0.7 far off); on a
+# grid 4 % apart a point near it is one of the best few local minima, whose brackets are searched
+# (8 points, 47 % apart, missed it there and at 395.1 rpm). A dear stage (its solves near the
+# walls settle slowly: 5.7 s at 266.9 rpm), run where the race's leaders leave it in the race;
+# coarse in a pair scan's refits (COARSE_STAGES)
 FLYWHEEL_GRID = 64
 
 # an effect's parameters whose cost can stay flat far beyond the covariance's reach: half the

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from ..model.branches import first_origin
 from ..model.effects import NUISANCE, machine_with_effects
 from ..model.machine import Machine, Response
 from .evaluation import Evaluator
@@ -106,8 +107,8 @@ def responses(a: Analysis) -> tuple[Response, ...]:
     the one closest to the recording, where the twin's own start would not find it (a belt on
     its other flanks) too."""
     effs = a.selection.effects
-    return tuple(Response(round(e.rpm, 4), tuple(float(v) for v in e.ev.rows_state(effs)),
-                          e.ev.origin_of(effs)) for e in a.experiments)
+    return tuple(Response(round(e.rpm, 4), tuple(e.ev.rows_state(effs)),
+                          first_origin(e.ev.origin_of(effs))) for e in a.experiments)
 
 
 def augmented_yaml(m: Machine, a: Analysis) -> str:

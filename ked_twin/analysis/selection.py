@@ -24,6 +24,7 @@ import sys
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import nullcontext
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -35,7 +36,16 @@ from ..model.effects import Effect, Effects
 from ..model.integrate import C, cycle_change
 from ..model.machine import Machine
 from .evaluation import Evaluator, Stack, View, runs_here
-from .fitters import FITTERS, OFFSET_KEY, SCREENS, SPANS, first_pass, normalized_lsq, polish
+from .fitters import (
+    FITTERS,
+    OFFSET_KEY,
+    SCREENS,
+    SPANS,
+    coarse_drifts,
+    first_pass,
+    normalized_lsq,
+    polish,
+)
 from .offset import correlation_length
 
 MODEL_FLOOR = 0.015    # NRMSE of the nominal twin against an independent nominal machine
@@ -177,21 +187,23 @@ def _fit_view(exps: list[Experiment], base: Effects):
     return ev, np.concatenate([e.fit_mean / (e.scale / s0) for e in exps])
 
 
-def fit_candidate(exps: list[Experiment], name: str, base: Effects, dear_stages: bool = True
-                  ) -> Candidate:
+def fit_candidate(exps: list[Experiment], name: str, base: Effects, dear_stages: bool = True,
+                  coarse: bool = False) -> Candidate:
     """Fit one effect on top of base on the fit cycles of every experiment (without the
     fitter's dear stages where dear_stages is False: a race's first pass, the stages it
-    skipped noted in the candidate's `skipped`)."""
+    skipped noted in the candidate's `skipped`; coarse: a drift's fine grid left out, as a
+    pair scan refits the second effect at each size of the first)."""
     t0 = time.perf_counter()
     ev, target = _fit_view(exps, base)
     e0 = runs_here()
     skipped: list[str] = []
     try:
-        if not dear_stages:
-            with first_pass() as skipped:
+        with coarse_drifts() if coarse else nullcontext():
+            if not dear_stages:
+                with first_pass() as skipped:
+                    params = FITTERS[name](ev, target)
+            else:
                 params = FITTERS[name](ev, target)
-        else:
-            params = FITTERS[name](ev, target)
     except Exception as err:  # one candidate that cannot be fitted must not end the analysis
         return Candidate(name, {}, base, seconds=time.perf_counter() - t0,
                          error=f"{type(err).__name__}: {err}")
@@ -239,11 +251,12 @@ class _Round:
         with ThreadPoolExecutor(max_workers=self.workers) as pool:
             return list(pool.map(fn, items))
 
-    def _refit(self, which: Callable[[Candidate], bool]) -> None:
-        self._refit_these([c for c in self.fits if c.skipped and which(c)])
+    def _refit(self, which: Callable[[Candidate], bool], coarse: bool = False) -> None:
+        self._refit_these([c for c in self.fits if c.skipped and which(c)], coarse)
 
-    def _refit_these(self, again: list[Candidate]) -> None:
-        full = self._map(lambda c: fit_candidate(self.exps, c.name, self.base), again)
+    def _refit_these(self, again: list[Candidate], coarse: bool = False) -> None:
+        full = self._map(lambda c: fit_candidate(self.exps, c.name, self.base, coarse=coarse),
+                         again)
         redone = {c.name: _after(c, f) for c, f in zip(again, full, strict=True)}
         self.fits = [redone.get(c.name, c) for c in self.fits]
 
@@ -252,7 +265,7 @@ class _Round:
         (a pair scan's cheap second effects: a full fit counts no fewer runs than its first
         pass, so no dearer one can be cheap)."""
         if not self._done:
-            self._refit(lambda c: c.evals < CHEAP_RUNS)
+            self._refit(lambda c: c.evals < CHEAP_RUNS, coarse=True)
         return self.fits
 
     def complete(self, best: float = math.inf) -> list[Candidate]:
@@ -846,7 +859,8 @@ def _profile_scan(exps: list[Experiment], model: Effects, cheap: bool = False) -
         scored.append((_fit_err(exps, cand), cand))
     scored.sort(key=lambda x: x[0])
     if cheap:
-        refits = [fit_candidate(exps, second.name, cand[:-1]) for _, cand in scored[:4]]
+        refits = [fit_candidate(exps, second.name, cand[:-1], coarse=True)
+                  for _, cand in scored[:4]]
         scored += [(c.fit_nrmse, c.model) for c in refits if c.error is None]
     for err, cand in scored:
         if err < best[0]:

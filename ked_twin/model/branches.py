@@ -116,14 +116,35 @@ def flank_starts(m: Machine, x: np.ndarray) -> list[tuple[str, np.ndarray]]:
 
 def carried_start(m: Machine, rpm: float) -> tuple[str, np.ndarray] | None:
     """(origin, cycle-start state) of the response m's file carries nearest rpm, within
-    CARRY_SPAN of its speed; its rates scaled to rpm. None where it carries none there."""
-    near = [r for r in m.responses if abs(r.rpm / rpm - 1.0) <= CARRY_SPAN]
+    CARRY_SPAN of the response's speed, its rates scaled to rpm. None where it carries none
+    there. The state is a start, not a verdict: a machine whose effects or J2 were changed
+    since continues from it, as a machine does, and a start that no longer repeats is passed
+    over (carried_steady)."""
+    near = [r for r in m.responses if rpm > 0.0 and abs(rpm - r.rpm) <= CARRY_SPAN * r.rpm]
     if not near:
         return None
     r = min(near, key=lambda r: abs(r.rpm - rpm))
     x = np.array(r.x0, dtype=float)
     x[5:] *= rpm / r.rpm
-    return f"{CARRIED} at {r.rpm:.2f} rpm ({r.origin or 'no origin given'})", x
+    return f"{CARRIED} at {r.rpm:.2f} rpm: {first_origin(r.origin) or 'no origin given'}", x
+
+
+def first_origin(origin: str) -> str:
+    """How a response was first reached, through any number of machine files that carried it
+    (a close_loop started from one writes the start it was given back)."""
+    while origin.startswith(CARRIED) and " rpm: " in origin:
+        origin = origin.split(" rpm: ", 1)[1]
+    return origin
+
+
+def carried_steady(m: Machine, rpm: float, p: np.ndarray | None = None,
+                   tab: np.ndarray | None = None) -> SteadyState | None:
+    """The steady cycle from the response m's file carries near rpm, where it repeats."""
+    start = carried_start(m, rpm)
+    if start is None:
+        return None
+    ss = steady_state(m, rpm, p=p, tab=tab, x0=start[1])
+    return ss if ss.periodic else None
 
 
 def _at_speed(p: np.ndarray, rpm: float, m: Machine) -> np.ndarray:

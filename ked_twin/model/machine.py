@@ -49,6 +49,10 @@ class Response:
     x0: tuple[float, ...]
     origin: str = ""
 
+    def __post_init__(self) -> None:  # plain floats: what the YAML writes and reads back
+        object.__setattr__(self, "rpm", float(self.rpm))
+        object.__setattr__(self, "x0", tuple(float(v) for v in self.x0))
+
     def to_dict(self) -> dict[str, Any]:
         return {"rpm": self.rpm, "origin": self.origin, "x0": list(self.x0)}
 

@@ -21,8 +21,8 @@ import numpy as np
 
 from ..model import dynamics as d
 from ..model import effects
-from ..model.branches import Branch, carried_start, find_branches
-from ..model.integrate import C, cycle_change, steady_state
+from ..model.branches import Branch, carried_steady, find_branches
+from ..model.integrate import C, cycle_change
 from ..model.machine import Machine
 
 REPEATS = 0.02  # consecutive cycles within 2 %: the cycle repeats (the chunked twin's own
@@ -46,12 +46,8 @@ def steadiest_start(m: Machine, rpm: float, J2: float | None = None) -> np.ndarr
     machine file says the machine runs on where that repeats, else the steadiest. Where a twin
     of a running machine starts, not from rest."""
     m2, p, tab = machine_at(m, rpm, J2)
-    carried = carried_start(m2, rpm)
-    if carried is not None:
-        ss = steady_state(m2, rpm, p=p, tab=tab, x0=carried[1])
-        if ss.periodic:
-            return ss.x0
-    return find_branches(m2, rpm, p, tab)[0].x0
+    ss = carried_steady(m2, rpm, p, tab)
+    return ss.x0 if ss is not None else find_branches(m2, rpm, p, tab)[0].x0
 
 
 def branch_profile(rows: np.ndarray, n: int) -> np.ndarray:

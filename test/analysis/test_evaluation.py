@@ -115,7 +115,7 @@ def test_the_twin_starts_on_the_response_its_machine_file_carries():
     a start."""
     from ked_twin.analysis.compare import twin_cycle
     from ked_twin.model import effects as fx
-    from ked_twin.model.branches import CARRIED, carried_start, flank_branches
+    from ked_twin.model.branches import CARRIED, carried_start, first_origin, flank_branches
     from ked_twin.model.integrate import steady_state
     from ked_twin.model.machine import Response, machine_from_dict
     from ked_twin.nodes.branch_watch import steadiest_start
@@ -137,4 +137,8 @@ def test_the_twin_starts_on_the_response_its_machine_file_carries():
     assert _nrmse(sim.at(tau), plant) < 0.01
     origin, _ = carried_start(carrying, RPM_TWO)
     assert origin.startswith(CARRIED) and other.origin in origin
-    assert carried_start(carrying, 0.97 * 396.36) is None
+    assert first_origin(origin) == other.origin  # written back as first reached, not nested
+    again = carrying.with_(responses=(Response(396.36, tuple(other.x0), origin),))
+    assert first_origin(carried_start(again, RPM_TWO)[0]) == other.origin
+    assert carried_start(carrying, 0.96 * 396.36) is None
+    assert carried_start(carrying, 0.0) is None
