@@ -49,17 +49,24 @@ def test_effect_is_found_and_fitted(tmp_path, name):
     assert not [c for c in r["candidates"] if "error" in c], r["candidates"]  # no fitter raised
 
 
+def _found_alone(tmp_path, rpm: float, seed: int, name: str, params: dict) -> dict:
+    """close_loop on the plant with one effect (10 cycles, 0.3 % noise): it alone is named and
+    the error after is under 0.02; its fitted parameters."""
+    rec = simulate(PlantConfig(rpm=rpm, cycles=10, noise_rel=0.003, seed=seed),
+                   [{"name": name, "parameters": params}])
+    r = run(tmp_path, rec)
+    assert [e["name"] for e in r["effects"]] == [name], r["effects"]
+    assert r["error_after"]["nrmse"] < 0.02, r["error_after"]
+    return r["effect"]["parameters"]
+
+
 def test_a_flywheel_is_found_in_its_resonance_hole(tmp_path):
     """J2 moves the lowest mode through the cycle's harmonics: at 395.1 rpm a flywheel of
     0.1628 kg m^2 leaves 0.005 at the truth and 0.6-0.8 from 5 % either side (the rates'
     seed-7 draw). The 8-point grid's best was 0.04 kg m^2, a speed ripple was named first and
     the flywheel second; now it alone, within 1 %."""
-    rec = simulate(PlantConfig(rpm=395.0588, cycles=10, noise_rel=0.003, seed=134630),
-                   [{"name": "flywheel_change", "parameters": {"J2": 0.16278}}])
-    r = run(tmp_path, rec)
-    assert [e["name"] for e in r["effects"]] == ["flywheel_change"], r["effects"]
-    assert r["effect"]["parameters"]["J2"] == pytest.approx(0.16278, rel=0.01)
-    assert r["error_after"]["nrmse"] < 0.02, r["error_after"]
+    got = _found_alone(tmp_path, 395.0588, 134630, "flywheel_change", {"J2": 0.16278})
+    assert got["J2"] == pytest.approx(0.16278, rel=0.01)
 
 
 def test_a_large_load_is_found_between_the_residuals_jumps(tmp_path):
@@ -68,15 +75,10 @@ def test_a_large_load_is_found_between_the_residuals_jumps(tmp_path):
     stopped at 0.64 N m over 275-25 deg, 0.055 NRMSE. The residual jumps at both true edges:
     that window, sized on its own response, is a start, and the fit reaches the truth."""
     load = {"torque": 2.7337, "from_deg": 287.077, "to_deg": 13.423}
-    rec = simulate(PlantConfig(rpm=363.8059, cycles=10, noise_rel=0.003, seed=734314),
-                   [{"name": "process_load", "parameters": load}])
-    r = run(tmp_path, rec)
-    assert [e["name"] for e in r["effects"]] == ["process_load"], r["effects"]
-    got = r["effect"]["parameters"]
+    got = _found_alone(tmp_path, 363.8059, 734314, "process_load", load)
     assert got["torque"] == pytest.approx(load["torque"], rel=0.05), got
     for k in ("from_deg", "to_deg"):
         assert abs((got[k] - load[k] + 180.0) % 360.0 - 180.0) < 2.0, got
-    assert r["error_after"]["nrmse"] < 0.02, r["error_after"]
 
 
 def test_a_large_dent_is_found_in_its_narrow_hole(tmp_path):
@@ -85,14 +87,9 @@ def test_a_large_dent_is_found_in_its_narrow_hole(tmp_path):
     dent was 16 deg off; a bump at 94.9 deg was named (0.061). The centre scanned every degree
     around each sign's best start finds it, the sign right."""
     dent = {"height": -0.0019028, "center_deg": 103.422, "width_deg": 22.048}
-    rec = simulate(PlantConfig(rpm=370.4378, cycles=10, noise_rel=0.003, seed=82219),
-                   [{"name": "cam_profile_error", "parameters": dent}])
-    r = run(tmp_path, rec)
-    assert [e["name"] for e in r["effects"]] == ["cam_profile_error"], r["effects"]
-    got = r["effect"]["parameters"]
+    got = _found_alone(tmp_path, 370.4378, 82219, "cam_profile_error", dent)
     assert got["height"] == pytest.approx(dent["height"], rel=0.05), got
     assert abs(got["center_deg"] - dent["center_deg"]) < 1.0, got
-    assert r["error_after"]["nrmse"] < 0.02, r["error_after"]
 
 
 @pytest.mark.slow
