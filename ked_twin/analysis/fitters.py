@@ -207,6 +207,7 @@ def fit_scalar(ev: FitView, target: np.ndarray, name: str, log: bool = True,
     minima = sorted((k for k in range(n_grid)
                      if costs[k] <= min(costs[max(k - 1, 0)], costs[min(k + 1, n_grid - 1)])),
                     key=lambda k: costs[k])[:brackets]
+
     def search(a: float, b: float) -> tuple[float, float]:
         r = minimize_scalar(lambda u: cost(math.exp(u)), bounds=(math.log(a), math.log(b)),
                             method="bounded", options={"xatol": 1e-3, "maxiter": 14})
@@ -421,12 +422,14 @@ def _hopeless(ev: FitView, target: np.ndarray, cost: float, stage: str) -> bool:
     return cost > HOPELESS * _left(ev, target) and not dear(stage)
 
 
-def _worth_another(ev: FitView, target: np.ndarray, cost: float, stage: str) -> bool:
+def _worth_another(ev: FitView, target: np.ndarray, cost: float, stage: str,
+                   over: float = ANOTHER_START_FLOOR) -> bool:
     """Whether a positional fit refined from its best start, leaving sse cost, is worth
     refining from another (its dear stage `stage`): it matters (removes half of the residual)
-    and is still above ANOTHER_START_FLOOR x the floor, where the truth would reach the floor."""
+    and is still above `over` x the floor (ANOTHER_START_FLOOR), where the truth would reach
+    the floor."""
     return (_removes_half(ev, target, cost)
-            and cost > (ANOTHER_START_FLOOR * ev.floor) ** 2 * float(target @ target)
+            and cost > (over * ev.floor) ** 2 * float(target @ target)
             and dear(stage))
 
 
@@ -676,8 +679,7 @@ def _jump_windows(ev: FitView, target: np.ndarray, q: dict[str, float], t_hi: fl
     jumps at both true edges and the response along that window grows with its torque. Those
     solves settle slowly at low speed (18 s at 124.7 rpm), hence only there."""
     cost = sse(ev, target, "process_load", q)
-    if not (cost > (JUMP_PAIRS_OVER * ev.floor) ** 2 * float(target @ target)
-            and _removes_half(ev, target, cost) and dear("the load's jump windows")):
+    if not _worth_another(ev, target, cost, "the load's jump windows", JUMP_PAIRS_OVER):
         return q
     r = target - ev.nominal
     edges = _jumps(r, ev.alpha2, JUMP_PAIRS, JUMP_PAIRS_APART)  # not one ringing's steps

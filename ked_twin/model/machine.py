@@ -133,12 +133,15 @@ def _num(d: dict, key: str, where: str) -> float:
         raise ConfigError(f"{where}: expected a mapping, got {type(d).__name__}")
     if key not in d:
         raise ConfigError(f"{where}.{key}: missing")
-    v = d[key]
+    return _number(d[key], f"{where}.{key}")
+
+
+def _number(v: Any, where: str) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ConfigError(f"{where}.{key}: expected a number, got {v!r}")
+        raise ConfigError(f"{where}: expected a number, got {v!r}")
     v = float(v)
     if not math.isfinite(v):
-        raise ConfigError(f"{where}.{key}: must be finite, got {v}")
+        raise ConfigError(f"{where}: must be finite, got {v}")
     return v
 
 
@@ -213,7 +216,7 @@ def parse_responses(raw: Any) -> tuple[Response, ...]:
         x0 = r.get("x0")
         if not isinstance(x0, list) or len(x0) != STATE_SIZE:
             raise ConfigError(f"{where}.x0: expected a list of {STATE_SIZE} numbers")
-        xs = tuple(_num({"x": v}, "x", f"{where}.x0[{k}]") for k, v in enumerate(x0))
+        xs = tuple(_number(v, f"{where}.x0[{k}]") for k, v in enumerate(x0))
         origin = r.get("origin", "")
         if not isinstance(origin, str):
             raise ConfigError(f"{where}.origin: expected text, got {origin!r}")
