@@ -240,12 +240,29 @@ class _Round:
     full fits of those still in it when complete() is asked, against the best so far, which
     may be a pair scanned in between); without it, full fits at once."""
 
-    def __init__(self, exps, names, base: Effects, workers: int, floor2: float | None = None):
-        rank = {n: i for i, n in enumerate(DEAREST_FIRST)}
+    def __init__(self, exps, names, base: Effects, workers: int, floor2: float | None = None,
+                 defer: tuple[str, ...] = ()):
         self.exps, self.base, self.workers, self.floor2 = exps, base, workers, floor2
-        names = sorted(names, key=lambda n: rank.get(n, len(rank)))
-        self.fits = self._map(lambda n: fit_candidate(exps, n, base, floor2 is None), names)
+        self.deferred = [n for n in names if n in defer]  # fitted only when more() is asked
+        self.fits = self._first([n for n in names if n not in defer])
         self._done = floor2 is None
+
+    def _first(self, names: list[str]) -> list[Candidate]:
+        """The names' first passes (full fits without a race), the dearest started first."""
+        rank = {n: i for i, n in enumerate(DEAREST_FIRST)}
+        names = sorted(names, key=lambda n: rank.get(n, len(rank)))
+        return self._map(lambda n: fit_candidate(self.exps, n, self.base, self.floor2 is None),
+                         names)
+
+    def more(self) -> list[Candidate]:
+        """The deferred candidates, fitted once (the cheap ones in full, as cheap_in_full
+        does): the candidates new to the round."""
+        names, self.deferred = self.deferred, []
+        new = self._first(names)
+        self.fits += new
+        if not self._done:
+            self._refit_these([c for c in new if c.skipped and c.evals < CHEAP_RUNS], True)
+        return [c for c in self.fits if c.name in names]
 
     def _map(self, fn, items) -> list:
         with ThreadPoolExecutor(max_workers=self.workers) as pool:
@@ -285,8 +302,14 @@ class _Round:
         return self.fits
 
     def pairable(self) -> list[Candidate]:
-        """complete()'s candidates a pair scan may take as second effects."""
+        """complete()'s candidates a pair scan may take as second effects, the deferred ones
+        fitted first."""
+        self.more()
         return _pairable(self.complete())
+
+    def more_pairable(self) -> list[Candidate]:
+        """more()'s candidates a pair scan may take as second effects."""
+        return _pairable(self.more())
 
     def said(self, say: Callable[[str], None]) -> list[Candidate]:
         """The completed candidates, each said, best first."""
@@ -411,13 +434,15 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
             # what rattles it), so its size is scanned under each second, against its rescan
             # alone (at its take); the round's dear full fits wait for that scan, which they
             # rarely beat (at 200 rpm a play and an unbalance: 90 s of them, behind the pair)
-            rnd = _Round(exps, names, chosen, workers, floor2)
+            # (the positional seconds only where the others' pairs leave more than the floor,
+            # as in _best_pair)
+            rnd = _Round(exps, names, chosen, workers, floor2, defer=fx.POSITIONAL)
             # a pair's own fit is judged against the floor without the lone effect's step
             # sensitivity: that grows the floor for a next effect, and at a pair's rim (the
             # bench's play and unbalance at 200 rpm: 0.033, the hole beside it 0.0075) it is
             # large where impacts are marginal
             pair = _scan_pairs(exps, _pairable(rnd.cheap_in_full()), say, workers, floor2_0,
-                               full=rnd.pairable)
+                               full=rnd.pairable, more=rnd.more_pairable)
             rnd.complete(pair.select_nrmse if pair is not None else math.inf)
             fits = rnd.said(say)
         else:
@@ -750,45 +775,70 @@ def _best_pair(exps, fits: list[Candidate], say, workers, floor2: float) -> Cand
     that interact strongly need not help alone) and of the runner-up (the promising ones).
     The first effect fitted alone takes more than its share, so its size is scanned with the
     second refitted on each; the best two pairs are refined jointly, the better backfitted.
-    The dear full fits of the seconds to the best wait for the cheap pairs' scan."""
-    rounds = []
-    for k, first in enumerate(fits[:2]):
-        others = [c.name for c in (fits if k == 0 else fits[:5]) if c.name != first.name
-                  and c.name not in fx.NUISANCE]
-        rounds.append(_Round(exps, others, first.model, workers, floor2))
+    The positional seconds to the best and the runner-up's round are fitted only where the
+    others' pairs leave more than the floor (_scan_pairs' `more`): the fewer parameters
+    that explain a recording to its floor are the explanation (S06, a play with an unbalance at
+    200 rpm: those fits were 165 s of the analysis's 295 s of work, after the play with the
+    unbalance had reached 0.0064 against a floor of 0.017). The dear full fits of the seconds
+    to the best wait for the cheap pairs' scan."""
+    first = fits[0]
+    rounds = [_Round(exps, [c.name for c in fits if c.name != first.name
+                            and c.name not in fx.NUISANCE], first.model, workers, floor2,
+                     defer=fx.POSITIONAL)]
 
-    def seconds(fitted: Callable[[_Round], list[Candidate]]) -> list[Candidate]:
-        # the runner-up's best second is the best full fit: that round is completed at once
-        best = sorted(rounds[1].complete(), key=lambda c: c.select_nrmse)[:1] if rounds[1:] \
-            else []
-        return fitted(rounds[0]) + best
+    def more() -> list[Candidate]:
+        """The positional seconds to the best, and the runner-up's round (built once)."""
+        new = rounds[0].more()
+        if len(rounds) == 1 and len(fits) > 1:
+            runner = fits[1]
+            rounds.append(_Round(exps, [c.name for c in fits[:5] if c.name != runner.name
+                                        and c.name not in fx.NUISANCE], runner.model,
+                                 workers, floor2))
+        return new + _runners_best(rounds)
 
-    pair = _scan_pairs(exps, seconds(_Round.cheap_in_full), say, workers, floor2,
-                       full=lambda: seconds(_Round.complete))
+    def full() -> list[Candidate]:
+        more()
+        return rounds[0].complete() + _runners_best(rounds)
+
+    pair = _scan_pairs(exps, rounds[0].cheap_in_full(), say, workers, floor2, full=full,
+                       more=more)
     for rnd in rounds:
         rnd.complete(pair.select_nrmse if pair is not None else math.inf)
         rnd.said(say)
     return pair
 
 
+def _runners_best(rounds: list[_Round]) -> list[Candidate]:
+    """The runner-up's best second in full (its round completed at once), once it is built."""
+    return sorted(rounds[1].complete(), key=lambda c: c.select_nrmse)[:1] if rounds[1:] else []
+
+
 def _scan_pairs(exps, pairs: list[Candidate], say, workers, floor2: float,
-                full: Callable[[], list[Candidate]] | None = None) -> Candidate | None:
+                full: Callable[[], list[Candidate]] | None = None,
+                more: Callable[[], list[Candidate]] | None = None) -> Candidate | None:
     """Pairs (second effects fitted on top of a first) with the first's size scanned under
     each, the best two refined jointly, the better backfitted. The best-ranked cheap pairs
     (one per worker) are settled first: where that reaches the floor, what is left is noise,
-    and the others are not scanned. Where pairs holds a race's first passes (the cheap ones in
-    full), full() gives the full fits, asked for only where the dear pairs are scanned."""
-    pairs = sorted(pairs, key=lambda c: c.select_nrmse)
+    and the others are not scanned, nor are more() pairs fitted. Where pairs holds a race's
+    first passes (the cheap ones in full), full() gives the full fits, asked for only where
+    the dear pairs are scanned."""
     # ranked at the first effect's lone size, a pair says little: every pair whose second
     # effect is cheap to refit is scanned, the dearer ones only when they already rank well
     # and the cheap ones leave more than the floor (a race's first pass, with stages skipped,
     # counts fewer runs than the fit)
-    cheap = [c for c in pairs if c.evals < CHEAP_RUNS and not c.skipped]
+    def cheap_of(cands: list[Candidate]) -> list[Candidate]:
+        return sorted((c for c in cands if c.evals < CHEAP_RUNS and not c.skipped),
+                      key=lambda c: c.select_nrmse)
+
+    pairs = sorted(pairs, key=lambda c: c.select_nrmse)
+    cheap = cheap_of(pairs)
 
     def dear() -> list[Candidate]:
         ranked = sorted(full(), key=lambda c: c.select_nrmse) if full else pairs
         return [c for c in ranked[:4] if c.evals >= CHEAP_RUNS]
 
+    if not cheap and more is not None:
+        cheap, more = cheap_of(more()), None
     if not cheap and not dear():
         return None
 
@@ -801,8 +851,9 @@ def _scan_pairs(exps, pairs: list[Candidate], say, workers, floor2: float,
         if models:
             model = _settle(exps, models, floor2, workers)
         if model is None or above_floor(model):
+            rest_cheap = cheap[workers:] + (cheap_of(more()) if more is not None else [])
             models += list(pool.map(lambda c: _profile_scan(exps, c.model, True),
-                                    cheap[workers:]))
+                                    sorted(rest_cheap, key=lambda c: c.select_nrmse)))
             if all(above_floor(mdl) for mdl in models) and (far := dear()):
                 models += list(pool.map(lambda c: _profile_scan(exps, c.model, False), far))
             rest = _settle(exps, models, floor2, workers)

@@ -312,6 +312,39 @@ def test_a_pair_at_the_floor_leaves_the_rounds_dear_fits_at_their_first_pass():
     assert "every order's phase scan" in fits["input_speed_ripple"].skipped, fits
 
 
+def test_a_pair_at_the_floor_leaves_the_positional_seconds_unfitted():
+    """The same pair with the round's positional seconds deferred (the ripple): the cheap
+    second's scan reaches the floor, more() is never asked and the ripple never fitted, as
+    the fewer parameters explain the recording to its floor; asked, more() fits it, once."""
+    from ked_twin.analysis.selection import STOP, _pairable, _Round, _scan_pairs, floor2_of
+    from ked_twin.model.effects import POSITIONAL
+
+    rec = simulate(PlantConfig(rpm=250.0, cycles=6, seed=5, noise_rel=0.003),
+                   [{"name": "friction_increase", "parameters": {"Mf2": 2.0}},
+                    {"name": "rocker_unbalance", "parameters": {"torque": 0.7, "phase": 1.5}}])
+    exps = _experiments(rec)
+    floor2 = floor2_of(exps)
+    first = (Effect("friction_increase", {"Mf2": 2.6}),)
+    rnd = _Round(exps, ["input_speed_ripple", "rocker_unbalance"], first, 2, floor2,
+                 defer=POSITIONAL)
+    assert [c.name for c in rnd.fits] == ["rocker_unbalance"]
+    asked: list[int] = []
+
+    def more():
+        asked.append(1)
+        return rnd.more_pairable()
+
+    pair = _scan_pairs(exps, _pairable(rnd.cheap_in_full()), lambda _s: None, 2, floor2,
+                       full=rnd.pairable, more=more)
+    assert pair is not None and [e.name for e in pair.model] == ["friction_increase",
+                                                                 "rocker_unbalance"], pair
+    assert pair.select_nrmse**2 < STOP * floor2, (pair.select_nrmse, floor2)
+    assert not asked
+    assert [c.name for c in rnd.complete(pair.select_nrmse)] == ["rocker_unbalance"]
+    assert [c.name for c in rnd.more()] == ["input_speed_ripple"]
+    assert rnd.more() == [] and len(rnd.fits) == 2
+
+
 def test_effects_at_the_floor_are_not_backfitted_again(monkeypatch):
     """The end of the selection (refined): effects whose fit error is below the stop are
     returned as they are, no backfit run; a wrong pair above it is backfitted and improved."""
