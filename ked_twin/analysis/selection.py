@@ -778,9 +778,9 @@ def _best_pair(exps, fits: list[Candidate], say, workers, floor2: float) -> Cand
     The positional seconds to the best and the runner-up's round are fitted only where the
     others' pairs leave more than the floor (_scan_pairs' `more`): the fewer parameters
     that explain a recording to its floor are the explanation (S06, a play with an unbalance at
-    200 rpm: those fits were 165 s of the analysis's 295 s of work, after the play with the
-    unbalance had reached 0.0064 against a floor of 0.017). The dear full fits of the seconds
-    to the best wait for the cheap pairs' scan."""
+    200 rpm, whose pair reaches 0.0064 against a floor of 0.017: close_loop's work went from
+    295 to 170 CPU seconds, the same answer). The dear full fits of the seconds to the best
+    wait for the cheap pairs' scan."""
     first = fits[0]
     rounds = [_Round(exps, [c.name for c in fits if c.name != first.name
                             and c.name not in fx.NUISANCE], first.model, workers, floor2,
