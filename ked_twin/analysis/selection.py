@@ -238,30 +238,32 @@ DEAREST_FIRST = ("process_load", "rocker_unbalance", "input_speed_ripple", "cam_
 class _Round:
     """A round's candidates fitted on top of base: with floor2, a race (first passes now, the
     full fits of those still in it when complete() is asked, against the best so far, which
-    may be a pair scanned in between); without it, full fits at once."""
+    may be a pair scanned in between); without it, full fits at once. Names in `defer` are
+    fitted only when more() is asked (a pair search's positional seconds)."""
 
     def __init__(self, exps, names, base: Effects, workers: int, floor2: float | None = None,
                  defer: tuple[str, ...] = ()):
         self.exps, self.base, self.workers, self.floor2 = exps, base, workers, floor2
-        self.deferred = [n for n in names if n in defer]  # fitted only when more() is asked
-        self.fits = self._first([n for n in names if n not in defer])
+        self.deferred = [n for n in names if n in defer]
         self._done = floor2 is None
+        self.fits = self._first([n for n in names if n not in defer])
 
     def _first(self, names: list[str]) -> list[Candidate]:
-        """The names' first passes (full fits without a race), the dearest started first."""
+        """The names fitted, the dearest started first: first passes while the race is on,
+        full fits once it is done (or where there is none)."""
         rank = {n: i for i, n in enumerate(DEAREST_FIRST)}
         names = sorted(names, key=lambda n: rank.get(n, len(rank)))
-        return self._map(lambda n: fit_candidate(self.exps, n, self.base, self.floor2 is None),
-                         names)
+        return self._map(lambda n: fit_candidate(self.exps, n, self.base, self._done), names)
 
     def more(self) -> list[Candidate]:
         """The deferred candidates, fitted once (the cheap ones in full, as cheap_in_full
-        does): the candidates new to the round."""
+        does): the candidates new to the round; [] once asked."""
         names, self.deferred = self.deferred, []
-        new = self._first(names)
-        self.fits += new
+        if not names:
+            return []
+        self.fits += self._first(names)
         if not self._done:
-            self._refit_these([c for c in new if c.skipped and c.evals < CHEAP_RUNS], True)
+            self._refit(lambda c: c.name in names and c.evals < CHEAP_RUNS, coarse=True)
         return [c for c in self.fits if c.name in names]
 
     def _map(self, fn, items) -> list:
@@ -443,6 +445,7 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
             # large where impacts are marginal
             pair = _scan_pairs(exps, _pairable(rnd.cheap_in_full()), say, workers, floor2_0,
                                full=rnd.pairable, more=rnd.more_pairable)
+            _say_unfitted(rnd, say)
             rnd.complete(pair.select_nrmse if pair is not None else math.inf)
             fits = rnd.said(say)
         else:
@@ -786,6 +789,11 @@ def _best_pair(exps, fits: list[Candidate], say, workers, floor2: float) -> Cand
                             and c.name not in fx.NUISANCE], first.model, workers, floor2,
                      defer=fx.POSITIONAL)]
 
+    def runners_best() -> list[Candidate]:
+        """The runner-up's best second in full (its round completed at once), once built."""
+        return sorted(rounds[1].complete(), key=lambda c: c.select_nrmse)[:1] if rounds[1:] \
+            else []
+
     def more() -> list[Candidate]:
         """The positional seconds to the best, and the runner-up's round (built once)."""
         new = rounds[0].more()
@@ -794,23 +802,26 @@ def _best_pair(exps, fits: list[Candidate], say, workers, floor2: float) -> Cand
             rounds.append(_Round(exps, [c.name for c in fits[:5] if c.name != runner.name
                                         and c.name not in fx.NUISANCE], runner.model,
                                  workers, floor2))
-        return new + _runners_best(rounds)
+        return _pairable(new + runners_best())
 
     def full() -> list[Candidate]:
         more()
-        return rounds[0].complete() + _runners_best(rounds)
+        return _pairable(rounds[0].complete() + runners_best())
 
-    pair = _scan_pairs(exps, rounds[0].cheap_in_full(), say, workers, floor2, full=full,
-                       more=more)
+    pair = _scan_pairs(exps, _pairable(rounds[0].cheap_in_full()), say, workers, floor2,
+                       full=full, more=more)
+    _say_unfitted(rounds[0], say)
     for rnd in rounds:
         rnd.complete(pair.select_nrmse if pair is not None else math.inf)
         rnd.said(say)
     return pair
 
 
-def _runners_best(rounds: list[_Round]) -> list[Candidate]:
-    """The runner-up's best second in full (its round completed at once), once it is built."""
-    return sorted(rounds[1].complete(), key=lambda c: c.select_nrmse)[:1] if rounds[1:] else []
+def _say_unfitted(rnd: _Round, say: Callable[[str], None]) -> None:
+    """Say which of a round's deferred seconds were never fitted (a pair reached the floor)."""
+    if rnd.deferred:
+        say(f"  not fitted on top of {_names(real_of(rnd.base))}: {', '.join(rnd.deferred)} "
+            "(a pair with a cheaper second reached the floor)")
 
 
 def _scan_pairs(exps, pairs: list[Candidate], say, workers, floor2: float,
@@ -819,9 +830,10 @@ def _scan_pairs(exps, pairs: list[Candidate], say, workers, floor2: float,
     """Pairs (second effects fitted on top of a first) with the first's size scanned under
     each, the best two refined jointly, the better backfitted. The best-ranked cheap pairs
     (one per worker) are settled first: where that reaches the floor, what is left is noise,
-    and the others are not scanned, nor are more() pairs fitted. Where pairs holds a race's
-    first passes (the cheap ones in full), full() gives the full fits, asked for only where
-    the dear pairs are scanned."""
+    and the others are not scanned, nor are more() pairs fitted; else more()'s cheap pairs
+    join the scan, and its dear ones come with full(), which holds them too. Where pairs holds
+    a race's first passes (the cheap ones in full), full() gives the full fits, asked for only
+    where the dear pairs are scanned."""
     # ranked at the first effect's lone size, a pair says little: every pair whose second
     # effect is cheap to refit is scanned, the dearer ones only when they already rank well
     # and the cheap ones leave more than the floor (a race's first pass, with stages skipped,

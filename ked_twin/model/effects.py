@@ -76,7 +76,7 @@ SPECS: dict[str, EffectSpec] = {s.name: s for s in (
 NUISANCE = ("tacho_offset",)
 NAMES = tuple(n for n in SPECS if n not in NUISANCE)
 # effects placed on the cycle (a window, a centre, a tooth count, an order): their fits search
-# it globally, 100-700 model runs against 20-100 for a size with or without a phase
+# it globally, 100-700 model runs against 20-170 for a size with or without a phase
 POSITIONAL = ("process_load", "cam_profile_error", "belt_meshing", "input_speed_ripple")
 
 

@@ -339,10 +339,52 @@ def test_a_pair_at_the_floor_leaves_the_positional_seconds_unfitted():
     assert pair is not None and [e.name for e in pair.model] == ["friction_increase",
                                                                  "rocker_unbalance"], pair
     assert pair.select_nrmse**2 < STOP * floor2, (pair.select_nrmse, floor2)
-    assert not asked
-    assert [c.name for c in rnd.complete(pair.select_nrmse)] == ["rocker_unbalance"]
+    assert not asked and rnd.deferred == ["input_speed_ripple"]
     assert [c.name for c in rnd.more()] == ["input_speed_ripple"]
-    assert rnd.more() == [] and len(rnd.fits) == 2
+    assert rnd.more() == [] and not rnd.deferred
+    fits = {c.name: c for c in rnd.complete(pair.select_nrmse)}
+    assert set(fits) == {"rocker_unbalance", "input_speed_ripple"}
+    assert "every order's phase scan" in fits["input_speed_ripple"].skipped, fits
+
+
+def test_a_pair_above_the_floor_asks_for_the_deferred_seconds_once_and_scans_them(monkeypatch):
+    """Where the first cheap pairs settled leave more than the floor (here a floor of zero),
+    more() is asked once and its cheap pair is scanned with the rest; its dear one is left to
+    full(). The scan and settle are stubbed: what is checked is which pairs reach them."""
+    import ked_twin.analysis.selection as sel
+
+    rec = simulate(PlantConfig(rpm=250.0, cycles=6, seed=5, noise_rel=0.003),
+                   [{"name": "friction_increase", "parameters": {"Mf2": 2.0}}])
+    exps = _experiments(rec)
+    first = (Effect("friction_increase", {"Mf2": 2.6}),)
+
+    def cand(name, params, nrmse, evals):
+        return sel.Candidate(name, params, first, select_nrmse=nrmse, fit_nrmse=nrmse,
+                             evals=evals)
+
+    unb = cand("rocker_unbalance", {"torque": 0.1, "phase": 1.0}, 0.1, 30)
+    stiff = cand("belt_stiffness_loss", {"k4": 4000.0}, 0.2, 20)
+    fly = cand("flywheel_change", {"J2": 0.1}, 0.3, 20)
+    load = cand("process_load", {"torque": 0.2, "from_deg": 200.0, "to_deg": 240.0}, 0.15, 25)
+    ripple = cand("input_speed_ripple", {"amplitude": 1e-3, "order": 2, "phase": 0.0}, 0.05,
+                  300)
+    scanned: list[str] = []
+    monkeypatch.setattr(sel, "_profile_scan",
+                        lambda _e, model, cheap=False: scanned.append(model[-1].name) or model)
+    monkeypatch.setattr(sel, "_settle", lambda _e, models, _f, _w: models[0])
+    asked: list[int] = []
+
+    def more():
+        asked.append(1)
+        return [load, ripple]
+
+    pair = sel._scan_pairs(exps, [fly, unb, stiff], lambda _s: None, 2, 0.0,
+                           full=lambda: [ripple], more=more)
+    assert asked == [1]
+    assert scanned[:2] == ["rocker_unbalance", "belt_stiffness_loss"]
+    assert scanned[2:4] == ["process_load", "flywheel_change"], scanned  # by select nrmse
+    assert scanned[4:] == ["input_speed_ripple"], scanned  # dear: through full()
+    assert pair is not None
 
 
 def test_effects_at_the_floor_are_not_backfitted_again(monkeypatch):
