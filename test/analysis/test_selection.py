@@ -282,18 +282,25 @@ def test_a_hopeless_window_is_not_refined_beside_an_unbalance_at_the_floor():
     assert load.evals < full.evals and full.fit_nrmse < load.fit_nrmse, (load, full)
 
 
-def test_a_pair_at_the_floor_leaves_the_rounds_dear_fits_at_their_first_pass():
-    """A first effect fitted too large, and the round on top of it: the pair scan of the cheap
-    second (an unbalance, in full) reaches the floor before any dear full fit runs, so the
-    ripple's full fit is never asked for (its first pass kept, the stages it skipped named)."""
-    from ked_twin.analysis.selection import STOP, _pairable, _Round, _scan_pairs, floor2_of
+def _friction_too_large_with_an_unbalance():
+    """A friction with an unbalance at 250 rpm: (experiments, floor2, the friction fitted
+    alone, too large), the round of a pair search on top of it."""
+    from ked_twin.analysis.selection import floor2_of
 
     rec = simulate(PlantConfig(rpm=250.0, cycles=6, seed=5, noise_rel=0.003),
                    [{"name": "friction_increase", "parameters": {"Mf2": 2.0}},
                     {"name": "rocker_unbalance", "parameters": {"torque": 0.7, "phase": 1.5}}])
     exps = _experiments(rec)
-    floor2 = floor2_of(exps)
-    first = (Effect("friction_increase", {"Mf2": 2.6}),)
+    return exps, floor2_of(exps), (Effect("friction_increase", {"Mf2": 2.6}),)
+
+
+def test_a_pair_at_the_floor_leaves_the_rounds_dear_fits_at_their_first_pass():
+    """A first effect fitted too large, and the round on top of it: the pair scan of the cheap
+    second (an unbalance, in full) reaches the floor before any dear full fit runs, so the
+    ripple's full fit is never asked for (its first pass kept, the stages it skipped named)."""
+    from ked_twin.analysis.selection import STOP, _pairable, _Round, _scan_pairs
+
+    exps, floor2, first = _friction_too_large_with_an_unbalance()
     rnd = _Round(exps, ["input_speed_ripple", "rocker_unbalance"], first, 2, floor2)
     asked: list[int] = []
 
@@ -316,15 +323,10 @@ def test_a_pair_at_the_floor_leaves_the_positional_seconds_unfitted():
     """The same pair with the round's positional seconds deferred (the ripple): the cheap
     second's scan reaches the floor, more() is never asked and the ripple never fitted, as
     the fewer parameters explain the recording to its floor; asked, more() fits it, once."""
-    from ked_twin.analysis.selection import STOP, _pairable, _Round, _scan_pairs, floor2_of
+    from ked_twin.analysis.selection import STOP, _pairable, _Round, _scan_pairs
     from ked_twin.model.effects import POSITIONAL
 
-    rec = simulate(PlantConfig(rpm=250.0, cycles=6, seed=5, noise_rel=0.003),
-                   [{"name": "friction_increase", "parameters": {"Mf2": 2.0}},
-                    {"name": "rocker_unbalance", "parameters": {"torque": 0.7, "phase": 1.5}}])
-    exps = _experiments(rec)
-    floor2 = floor2_of(exps)
-    first = (Effect("friction_increase", {"Mf2": 2.6}),)
+    exps, floor2, first = _friction_too_large_with_an_unbalance()
     rnd = _Round(exps, ["input_speed_ripple", "rocker_unbalance"], first, 2, floor2,
                  defer=POSITIONAL)
     assert [c.name for c in rnd.fits] == ["rocker_unbalance"]
