@@ -256,14 +256,13 @@ class _Round:
         return self._map(lambda n: fit_candidate(self.exps, n, self.base, self._done), names)
 
     def more(self) -> list[Candidate]:
-        """The deferred candidates, fitted once (the cheap ones in full, as cheap_in_full
-        does): the candidates new to the round; [] once asked."""
+        """The deferred candidates, fitted once (the cheap ones in full: cheap_in_full): the
+        candidates new to the round; [] once asked."""
         names, self.deferred = self.deferred, []
         if not names:
             return []
         self.fits += self._first(names)
-        if not self._done:
-            self._refit(lambda c: c.name in names and c.evals < CHEAP_RUNS, coarse=True)
+        self.cheap_in_full()
         return [c for c in self.fits if c.name in names]
 
     def _map(self, fn, items) -> list:
@@ -863,9 +862,8 @@ def _scan_pairs(exps, pairs: list[Candidate], say, workers, floor2: float,
         if models:
             model = _settle(exps, models, floor2, workers)
         if model is None or above_floor(model):
-            rest_cheap = cheap[workers:] + (cheap_of(more()) if more is not None else [])
-            models += list(pool.map(lambda c: _profile_scan(exps, c.model, True),
-                                    sorted(rest_cheap, key=lambda c: c.select_nrmse)))
+            later = cheap_of(cheap[workers:] + (more() if more is not None else []))
+            models += list(pool.map(lambda c: _profile_scan(exps, c.model, True), later))
             if all(above_floor(mdl) for mdl in models) and (far := dear()):
                 models += list(pool.map(lambda c: _profile_scan(exps, c.model, False), far))
             rest = _settle(exps, models, floor2, workers)
