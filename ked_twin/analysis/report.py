@@ -98,8 +98,26 @@ def analyse_recordings(recordings: list[tuple[Recording, str]], m: Machine,
     return a, report, describe(report["residual"])
 
 
+def finite(obj):
+    """obj with every non-finite float (an unfitted candidate's error, an uncertainty that
+    could not be computed) as None: JSON has no NaN or Infinity, and a strict reader (a
+    browser's JSON.parse, jq, Go) refuses a report that holds one."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: finite(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [finite(v) for v in obj]
+    return obj
+
+
+def to_json(report: dict, indent: int | None = None) -> str:
+    """The report as strict JSON (finite: NaN and infinities as null)."""
+    return json.dumps(finite(report), indent=indent, allow_nan=False)
+
+
 def write_json(path: Path, report: dict) -> None:
-    path.write_text(json.dumps(report, indent=2, allow_nan=True) + "\n")
+    path.write_text(to_json(report, indent=2) + "\n")
 
 
 def responses(a: Analysis) -> tuple[Response, ...]:

@@ -454,7 +454,7 @@ class ComparatorNode(Node):
         with its request id (rid: from _next_request, a new one if None), who asked, and when
         it was made (UTC ISO time and ROS time), so an old latched report is told from a new
         one."""
-        from ..analysis.report import analyse_recordings, augmented_yaml
+        from ..analysis.report import analyse_recordings, augmented_yaml, to_json
 
         t = np.concatenate([c[2] for c in cycles])
         a = np.concatenate([c[3] for c in cycles]) * m.R_a
@@ -474,7 +474,7 @@ class ComparatorNode(Node):
                              "t_end": float(cycles[-1][1])},
                   **report}
         if publish:
-            self._send(self.pub_report, String(data=json.dumps(report)))
+            self._send(self.pub_report, String(data=to_json(report)))
         return ident, report, line, augmented_yaml(m, ident)
 
     def _close_loop(self, cycles, rid: int | None = None) -> None:
@@ -508,7 +508,9 @@ class ComparatorNode(Node):
         finally:
             self._analysing.release()
         if report is not None:  # last: whoever reads it may ask for the next one at once
-            self._send(self.pub_report, String(data=json.dumps(report)))
+            from ..analysis.report import to_json
+
+            self._send(self.pub_report, String(data=to_json(report)))
 
     # --- close_loop by itself: watch, analyse, adopt ---------------------------------------
     def _watch(self, cycle, c, gen: int, counts: bool) -> None:
