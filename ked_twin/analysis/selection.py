@@ -856,16 +856,25 @@ def _scan_pairs(exps, pairs: list[Candidate], say, workers, floor2: float,
     def above_floor(mdl: Effects) -> bool:
         return _fit_err(exps, mdl) ** 2 >= STOP * floor2
 
+    def scan(c: Candidate, dense: bool) -> Effects:
+        """c's pair scanned (_profile_scan), said as it ends: a scan can take minutes where
+        the twin with the pair does not repeat (a play at low speed)."""
+        t0 = time.perf_counter()
+        mdl = _profile_scan(exps, c.model, dense)
+        say(f"  pair {_names(real_of(c.model))} scanned: fit nrmse {_fit_err(exps, mdl):.4f}"
+            f" ({time.perf_counter() - t0:.1f} s)")
+        return mdl
+
     model: Effects | None = None
     with ThreadPoolExecutor(max_workers=workers) as pool:
-        models = list(pool.map(lambda c: _profile_scan(exps, c.model, True), cheap[:workers]))
+        models = list(pool.map(lambda c: scan(c, True), cheap[:workers]))
         if models:
             model = _settle(exps, models, floor2, workers)
         if model is None or above_floor(model):
             later = cheap_of(cheap[workers:] + (more() if more is not None else []))
-            models += list(pool.map(lambda c: _profile_scan(exps, c.model, True), later))
+            models += list(pool.map(lambda c: scan(c, True), later))
             if all(above_floor(mdl) for mdl in models) and (far := dear()):
-                models += list(pool.map(lambda c: _profile_scan(exps, c.model, False), far))
+                models += list(pool.map(lambda c: scan(c, False), far))
             rest = _settle(exps, models, floor2, workers)
             if model is None or _fit_err(exps, rest) < _fit_err(exps, model):
                 model = rest

@@ -380,13 +380,20 @@ def test_a_pair_above_the_floor_asks_for_the_deferred_seconds_once_and_scans_the
         asked.append(1)
         return [load, ripple]
 
-    pair = sel._scan_pairs(exps, [fly, unb, stiff], lambda _s: None, 2, 0.0,
+    said: list[str] = []
+    pair = sel._scan_pairs(exps, [fly, unb, stiff], said.append, 2, 0.0,
                            full=lambda: [ripple], more=more)
     assert asked == [1]
     assert scanned[:2] == ["rocker_unbalance", "belt_stiffness_loss"]
     assert scanned[2:4] == ["process_load", "flywheel_change"], scanned  # by select nrmse
     assert scanned[4:] == ["input_speed_ripple"], scanned  # dear: through full()
     assert pair is not None
+    # each scan said as it ends (a scan can take minutes), before the settled pair's line
+    scans = [s for s in said if s.startswith("  pair ")]
+    assert sorted(s.split(" scanned:")[0] for s in scans) == sorted(
+        f"  pair friction_increase + {n}" for n in scanned)
+    assert all(" scanned: fit nrmse " in s and s.endswith(" s)") for s in scans)
+    assert said.index(scans[-1]) < len(said) - 1 and "refined, backfitted" in said[-1]
 
 
 def test_effects_at_the_floor_are_not_backfitted_again(monkeypatch):
