@@ -17,7 +17,7 @@ from .evaluation import Evaluator
 from .pipeline import Analysis, analyse, errors
 from .recording import Recording
 from .residual import describe, signature
-from .selection import pooled
+from .selection import Candidate, pooled
 from .signals import amplitude_spectrum_db
 
 SCHEMA = "ked_twin.close_loop/2"
@@ -73,8 +73,7 @@ def report_dict(sources: list[str], a: Analysis) -> dict:
         "candidates": [{"name": c.name, "nrmse": c.select_nrmse, "fit_nrmse": c.fit_nrmse,
                         "parameters": c.parameters, "seconds": round(c.seconds, 3),
                         **({"error": c.error} if c.error else {})} for c in first],
-        "rounds": [[{"name": c.name, "on_top_of": [b.name for b in c.base],
-                     "nrmse": c.select_nrmse} for c in r] for r in sel.rounds],
+        "rounds": round_rows(sel.rounds),
         "ambiguous_with": sel.ambiguous,
         "selection": SELECTION,
         "reason": sel.reason,
@@ -86,6 +85,13 @@ def report_dict(sources: list[str], a: Analysis) -> dict:
         "notes": a.notes,
         "seconds": round(a.seconds, 2),
     }
+
+
+def round_rows(rounds: list[list[Candidate]]) -> list[list[dict]]:
+    """The selection's rounds as the report lists them: each candidate, what it was fitted on
+    top of, its select nrmse, and why it has none where it was not fitted or its fit failed."""
+    return [[{"name": c.name, "on_top_of": [b.name for b in c.base], "nrmse": c.select_nrmse,
+              **({"error": c.error} if c.error else {})} for c in r] for r in rounds]
 
 
 def analyse_recordings(recordings: list[tuple[Recording, str]], m: Machine,

@@ -312,6 +312,11 @@ class _Round:
         """more()'s candidates a pair scan may take as second effects."""
         return _pairable(self.more())
 
+    def unfitted(self) -> list[Candidate]:
+        """The deferred candidates never fitted, as the report lists them: no parameters, no
+        error, the reason instead."""
+        return [Candidate(n, {}, self.base, error=UNFITTED) for n in self.deferred]
+
     def said(self, say: Callable[[str], None]) -> list[Candidate]:
         """The completed candidates, each said, best first."""
         for c in self.complete():
@@ -447,15 +452,16 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
             _say_unfitted(rnd, say)
             rnd.complete(pair.select_nrmse if pair is not None else math.inf)
             fits = rnd.said(say)
+            unfitted = rnd.unfitted()
         else:
-            pair = None
+            pair, unfitted = None, []
             fits = _fit_all(exps, names, chosen, say, workers, floor2)
             if chosen:
                 fits = _joint_refits(exps, fits, say, workers)
             if not chosen and "tacho_offset" in candidates:
                 fits = _offset_refits(exps, fits, say, workers, floor2)
                 fits = _offset_undone(exps, fits, names, say, workers, floor2)
-        rounds.append(fits)
+        rounds.append(fits + unfitted)
         excess, best = cur**2 - floor2, fits[0]
         if pair is not None and pair.select_nrmse < best.select_nrmse:
             rounds.append([pair])
@@ -814,6 +820,9 @@ def _best_pair(exps, fits: list[Candidate], say, workers, floor2: float) -> Cand
         rnd.complete(pair.select_nrmse if pair is not None else math.inf)
         rnd.said(say)
     return pair
+
+
+UNFITTED = "not fitted: a pair with a cheaper second reached the floor"
 
 
 def _say_unfitted(rnd: _Round, say: Callable[[str], None]) -> None:

@@ -6,7 +6,9 @@ import math
 from hypothesis import given
 from hypothesis import strategies as st
 
-from ked_twin.analysis.report import finite, to_json, write_json
+from ked_twin.analysis.report import finite, round_rows, to_json, write_json
+from ked_twin.analysis.selection import UNFITTED, Candidate
+from ked_twin.model.effects import Effect
 
 
 def _strict(text: str):
@@ -54,3 +56,19 @@ def test_to_json_is_strict_and_keeps_every_finite_value(obj):
         return a == b and type(a) is type(b)
     assert same(obj, back)
     assert finite(obj) == back
+
+
+def test_rounds_list_the_unfitted_and_the_failed_with_their_reason():
+    first = (Effect("cam_backlash", {"g3": 1e-3}),)
+    rounds = [[Candidate("cam_backlash", {"g3": 1e-3}, (), select_nrmse=0.3)],
+              [Candidate("rocker_unbalance", {"torque": 0.5, "phase": 1.0}, first,
+                         select_nrmse=0.01),
+               Candidate("belt_meshing", {}, first, error="ValueError: boom"),
+               Candidate("process_load", {}, first, error=UNFITTED)]]
+    rows = _strict(to_json({"rounds": round_rows(rounds)}))["rounds"]
+    assert rows[0] == [{"name": "cam_backlash", "on_top_of": [], "nrmse": 0.3}]
+    assert rows[1][0] == {"name": "rocker_unbalance", "on_top_of": ["cam_backlash"],
+                          "nrmse": 0.01}
+    assert rows[1][1] == {"name": "belt_meshing", "on_top_of": ["cam_backlash"], "nrmse": None,
+                          "error": "ValueError: boom"}
+    assert rows[1][2]["error"] == UNFITTED and rows[1][2]["nrmse"] is None

@@ -323,7 +323,7 @@ def test_a_pair_at_the_floor_leaves_the_positional_seconds_unfitted():
     """The same pair with the round's positional seconds deferred (the ripple): the cheap
     second's scan reaches the floor, more() is never asked and the ripple never fitted, as
     the fewer parameters explain the recording to its floor; asked, more() fits it, once."""
-    from ked_twin.analysis.selection import STOP, _pairable, _Round, _scan_pairs
+    from ked_twin.analysis.selection import STOP, UNFITTED, _pairable, _Round, _scan_pairs
     from ked_twin.model.effects import POSITIONAL
 
     exps, floor2, first = _friction_too_large_with_an_unbalance()
@@ -342,7 +342,12 @@ def test_a_pair_at_the_floor_leaves_the_positional_seconds_unfitted():
                                                                  "rocker_unbalance"], pair
     assert pair.select_nrmse**2 < STOP * floor2, (pair.select_nrmse, floor2)
     assert not asked and rnd.deferred == ["input_speed_ripple"]
+    # the report lists it, unfitted, with the reason
+    unfitted = rnd.unfitted()
+    assert [(c.name, c.error, c.parameters, c.base) for c in unfitted] == [
+        ("input_speed_ripple", UNFITTED, {}, first)]
     assert [c.name for c in rnd.more()] == ["input_speed_ripple"]
+    assert rnd.unfitted() == []
     assert rnd.more() == [] and not rnd.deferred
     fits = {c.name: c for c in rnd.complete(pair.select_nrmse)}
     assert set(fits) == {"rocker_unbalance", "input_speed_ripple"}
