@@ -515,16 +515,18 @@ def fit_profile(ev: FitView, target: np.ndarray) -> dict[str, float]:
             if sse(ev, target, "cam_profile_error", q2) < sse(ev, target, "cam_profile_error",
                                                               q):
                 q = q2
-    return _wide_centre(ev, target, q, top)
+    return _wide_centre(ev, target, q, top, [t for _, t in screened])
 
 
 PROFILE_WIDE_DEG = 20.0  # a fit short of the floor has each sign's best start's centre scanned
 
 
 def _wide_centre(ev: FitView, target: np.ndarray, q: dict[str, float],
-                 top: list[dict[str, float]]) -> dict[str, float]:
-    """Where the refined bump or dent is still worth another start, the best screened start of
-    each sign with its centre scanned every degree over PROFILE_WIDE_DEG either way (height
+                 top: list[dict[str, float]], screened: list[dict[str, float]]
+                 ) -> dict[str, float]:
+    """Where the refined bump or dent is still worth another start, the best start of each
+    sign (of top, ranked on the full model, else the linear screen's best: top may hold one
+    sign only) with its centre scanned every degree over PROFILE_WIDE_DEG either way (height
     and width as screened), each sign's best point refined, kept where better. A large dent
     does not answer as its linear response does, and its cost is a hole a few degrees wide:
     at 370.4 rpm a 1.9 mrad dent at 103.4 deg, 22 deg wide, leaves 0.005 and 0.13-0.2 from
@@ -534,7 +536,7 @@ def _wide_centre(ev: FitView, target: np.ndarray, q: dict[str, float],
     if not _worth_another(ev, target, cost, "the bump's wide centre scan"):
         return q
     for sign in (1.0, -1.0):
-        start = next((t for t in top if t["height"] * sign > 0.0), None)
+        start = next((t for t in (*top, *screened) if t["height"] * sign > 0.0), None)
         if start is None:
             continue
         scanned = [{**start, "center_deg": float(c % 360.0)} for c in start["center_deg"]

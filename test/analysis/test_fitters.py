@@ -33,3 +33,29 @@ def test_a_drift_is_fitted_to_the_valley_not_to_a_jitter_dip(seed):
     target = truth * view.shape
     got = fit_scalar(view, target, "friction_increase", log=False)["Mf2"]
     assert abs(got - truth) < 0.03, got
+
+
+def test_a_cams_wide_centre_scan_starts_each_sign_even_where_the_ranked_starts_hold_one(
+        monkeypatch):
+    """The full model ranked only bumps among its starts (top), and the truth is a dent a few
+    degrees from the linear screen's best dent: the wide scan starts the dent from the screen
+    and finds it (a synthetic cost with a narrow hole at the dent; no model run)."""
+    import ked_twin.analysis.fitters as fitters
+
+    dent = {"height": -1e-3, "center_deg": 103.0, "width_deg": 22.0}
+
+    def cost(_ev, _target, _name, q):
+        if q["height"] > 0.0:  # every bump fits as badly, wherever it is
+            return 0.5
+        return 0.01 + 0.01 * (abs(q["center_deg"] - dent["center_deg"]) > 2.5)
+
+    refined: list[dict] = []
+    monkeypatch.setattr(fitters, "sse", cost)
+    monkeypatch.setattr(fitters, "_worth_another", lambda *a, **k: True)
+    monkeypatch.setattr(fitters, "_refine_profile",
+                        lambda _ev, _t, q: refined.append(q) or {**q, "width_deg": 22.0})
+    bumps = [{"height": 1e-3, "center_deg": float(c), "width_deg": 13.0} for c in (90, 120)]
+    screened = [*bumps, {"height": -1e-3, "center_deg": 87.8, "width_deg": 19.0}]
+    got = fitters._wide_centre(None, None, dict(bumps[0]), bumps, screened)
+    assert got["height"] < 0.0 and abs(got["center_deg"] - dent["center_deg"]) <= 2.5, got
+    assert [q["height"] > 0.0 for q in refined] == [True, False]
