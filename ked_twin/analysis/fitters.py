@@ -524,8 +524,8 @@ PROFILE_WIDE_DEG = 20.0  # a fit short of the floor has each sign's best start's
 def _wide_centre(ev: FitView, target: np.ndarray, q: dict[str, float],
                  top: list[dict[str, float]], screened: list[dict[str, float]]
                  ) -> dict[str, float]:
-    """Where the refined bump or dent is still worth another start, the best start of each
-    sign (of top, ranked on the full model, else the linear screen's best: top may hold one
+    """Where the refined bump or dent is still worth another start, the linear screen's best
+    start of each sign (of top, its leading starts, else of all it screened: top may hold one
     sign only) with its centre scanned every degree over PROFILE_WIDE_DEG either way (height
     and width as screened), each sign's best point refined, kept where better. A large dent
     does not answer as its linear response does, and its cost is a hole a few degrees wide:

@@ -117,7 +117,7 @@ def finite(obj):
     return obj
 
 
-def to_json(report: dict, indent: int | None = None) -> str:
+def to_json(report: object, indent: int | None = None) -> str:
     """The report as strict JSON (finite: NaN and infinities as null)."""
     return json.dumps(finite(report), indent=indent, allow_nan=False)
 

@@ -158,7 +158,8 @@ class Candidate:
     select_nrmse: float = math.inf
     seconds: float = 0.0
     evals: int = 0
-    error: str | None = None   # the fitter raised: reported, never chosen
+    error: str | None = None   # the fitter raised, or it was never fitted: reported, never
+    #                            chosen
     skipped: list[str] = field(default_factory=list)  # dear stages left out (the race)
 
     @property
@@ -314,7 +315,7 @@ class _Round:
 
     def unfitted(self) -> list[Candidate]:
         """The deferred candidates never fitted, as the report lists them: no parameters, no
-        error, the reason instead."""
+        nrmse (inf: null in the report), the reason as their error."""
         return [Candidate(n, {}, self.base, error=UNFITTED) for n in self.deferred]
 
     def said(self, say: Callable[[str], None]) -> list[Candidate]:

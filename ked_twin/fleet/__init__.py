@@ -170,7 +170,9 @@ def _store(out: Path, key: str, r: dict[str, Any]) -> dict[str, Any]:
     r["cached"] = r["ok"] or r.get("error_kind") in INPUT_ERRORS
     if r["cached"]:
         tmp = _cache_path(out, key).with_suffix(".tmp")
-        tmp.write_text(json.dumps(r, indent=1, allow_nan=True) + "\n")
+        from ..analysis.report import to_json
+
+        tmp.write_text(to_json(r, indent=1) + "\n")  # linked from the page: strict JSON
         tmp.replace(_cache_path(out, key))
     return r
 
