@@ -104,7 +104,7 @@ def analyse_recordings(recordings: list[tuple[Recording, str]], m: Machine,
     return a, report, describe(report["residual"])
 
 
-def finite(obj):
+def finite(obj: object) -> object:
     """obj with every non-finite float (an unfitted candidate's error, an uncertainty that
     could not be computed) as None: JSON has no NaN or Infinity, and a strict reader (a
     browser's JSON.parse, jq, Go) refuses a report that holds one."""
