@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 
 from ked_twin.analysis.compare import twin_cycle
+from ked_twin.analysis.selection import UNFITTED
 from ked_twin.close_loop import main
 from ked_twin.model.branches import CARRIED
-from ked_twin.model.effects import NAMES, Effect
+from ked_twin.model.effects import NAMES, POSITIONAL, Effect
 from ked_twin.model.machine import load_machine
 from ked_twin.plant.bagio import write_bag
 from ked_twin.plant.plant import PlantConfig, simulate, steady_cycle
@@ -110,6 +111,14 @@ def test_two_effects_at_once_are_both_found_and_fitted(tmp_path):  # friction (b
     for e in effects:
         assert not parameters_off(e, found[e.name]), (e, found[e.name])
     assert r["error_after"]["nrmse"] < 0.1 * r["error_before"]["nrmse"], r["error_after"]
+    # the round on top of the play lists the positional seconds its pair at the floor left
+    # unfitted, with the reason and no error (null), beside the seconds fitted
+    later = next(rd for rd in r["rounds"][1:] if len(rd) > 1)
+    unfitted = {c["name"] for c in later if c.get("error") == UNFITTED}
+    assert unfitted and unfitted <= set(POSITIONAL), later
+    assert all(c["nrmse"] is None for c in later if c["name"] in unfitted)
+    assert "rocker_unbalance" not in unfitted and all(
+        c["nrmse"] is not None for c in later if c["name"] not in unfitted)
 
 
 @pytest.mark.slow
