@@ -319,12 +319,16 @@ class _Round:
         return [Candidate(n, {}, self.base, error=UNFITTED) for n in self.deferred]
 
     def said(self, say: Callable[[str], None]) -> list[Candidate]:
-        """The completed candidates, each said, best first."""
+        """The completed candidates, each said, best first; then the deferred ones never
+        fitted, if any."""
         for c in self.complete():
             say(f"  {'+'.join(e.name for e in c.base) + ' + ' if c.base else ''}{c.name:20s} "
                 f"select nrmse {c.select_nrmse:.4f}  ({c.seconds:.2f} s, {c.evals} model runs) "
                 f"{_fmt(c.parameters)}"
                 + (f"  [far behind: no {', '.join(c.skipped)}]" if c.skipped else ""))
+        if self.deferred:
+            say(f"  not fitted on top of {_names(real_of(self.base))}: "
+                f"{', '.join(self.deferred)} ({UNFITTED_WHY})")
         return sorted(self.fits, key=lambda c: c.select_nrmse)
 
 
@@ -450,7 +454,6 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
             # large where impacts are marginal
             pair = _scan_pairs(exps, _pairable(rnd.cheap_in_full()), say, workers, floor2_0,
                                full=rnd.pairable, more=rnd.more_pairable)
-            _say_unfitted(rnd, say)
             rnd.complete(pair.select_nrmse if pair is not None else math.inf)
             fits = rnd.said(say)
             unfitted = rnd.unfitted()
@@ -816,21 +819,14 @@ def _best_pair(exps, fits: list[Candidate], say, workers, floor2: float) -> Cand
 
     pair = _scan_pairs(exps, _pairable(rounds[0].cheap_in_full()), say, workers, floor2,
                        full=full, more=more)
-    _say_unfitted(rounds[0], say)
     for rnd in rounds:
         rnd.complete(pair.select_nrmse if pair is not None else math.inf)
         rnd.said(say)
     return pair
 
 
-UNFITTED = "not fitted: a pair with a cheaper second reached the floor"
-
-
-def _say_unfitted(rnd: _Round, say: Callable[[str], None]) -> None:
-    """Say which of a round's deferred seconds were never fitted (a pair reached the floor)."""
-    if rnd.deferred:
-        say(f"  not fitted on top of {_names(real_of(rnd.base))}: {', '.join(rnd.deferred)} "
-            "(a pair with a cheaper second reached the floor)")
+UNFITTED_WHY = "a pair with a cheaper second reached the floor"
+UNFITTED = f"not fitted: {UNFITTED_WHY}"  # a deferred candidate's error in the report
 
 
 def _scan_pairs(exps, pairs: list[Candidate], say, workers, floor2: float,

@@ -454,7 +454,7 @@ class ComparatorNode(Node):
         with its request id (rid: from _next_request, a new one if None), who asked, and when
         it was made (UTC ISO time and ROS time), so an old latched report is told from a new
         one."""
-        from ..analysis.report import analyse_recordings, augmented_yaml, to_json
+        from ..analysis.report import analyse_recordings, augmented_yaml
 
         t = np.concatenate([c[2] for c in cycles])
         a = np.concatenate([c[3] for c in cycles]) * m.R_a
@@ -474,8 +474,14 @@ class ComparatorNode(Node):
                              "t_end": float(cycles[-1][1])},
                   **report}
         if publish:
-            self._send(self.pub_report, String(data=to_json(report)))
+            self._send_report(report)
         return ident, report, line, augmented_yaml(m, ident)
+
+    def _send_report(self, report: dict) -> None:
+        """The report on comparator/close_loop, as strict JSON (close_loop's file's)."""
+        from ..analysis.report import to_json
+
+        self._send(self.pub_report, String(data=to_json(report)))
 
     def _close_loop(self, cycles, rid: int | None = None) -> None:
         from ..analysis.pipeline import InputError
@@ -508,9 +514,7 @@ class ComparatorNode(Node):
         finally:
             self._analysing.release()
         if report is not None:  # last: whoever reads it may ask for the next one at once
-            from ..analysis.report import to_json
-
-            self._send(self.pub_report, String(data=to_json(report)))
+            self._send_report(report)
 
     # --- close_loop by itself: watch, analyse, adopt ---------------------------------------
     def _watch(self, cycle, c, gen: int, counts: bool) -> None:
