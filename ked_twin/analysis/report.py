@@ -117,9 +117,11 @@ def finite(obj: object) -> object:
     return obj
 
 
-def to_json(report: object, indent: int | None = None) -> str:
-    """The report as strict JSON (finite: NaN and infinities as null)."""
-    return json.dumps(finite(report), indent=indent, allow_nan=False)
+def to_json(report: object, indent: int | None = None,
+            default: Callable[[object], object] | None = None) -> str:
+    """The report as strict JSON (finite: NaN and infinities as null); default: as json.dumps'
+    (what an object JSON has no type for becomes)."""
+    return json.dumps(finite(report), indent=indent, allow_nan=False, default=default)
 
 
 def write_json(path: Path, report: dict) -> None:

@@ -45,7 +45,6 @@ measure. A twin changes between two cycles, never within one.
 from __future__ import annotations
 
 import datetime
-import json
 import queue
 import sys
 import threading
@@ -760,6 +759,8 @@ class ComparatorNode(Node):
     def _diagnose_auto(self) -> None:
         """ked_comparator/auto_close_loop: the state and the last adoption, when it is on or
         has adopted anything."""
+        from ..analysis.report import to_json
+
         if not self.get_parameter("auto_close_loop").value and not self.adoptions:
             return
         values: dict[str, object] = {"state": self.auto_state,
@@ -770,7 +771,7 @@ class ComparatorNode(Node):
             values.update({
                 "adopted_nrmse_before": last["nrmse_before"],
                 "adopted_nrmse_after": last["nrmse_after"],
-                "adopted_effects": json.dumps(last["effects"]),
+                "adopted_effects": to_json(last["effects"]),
                 "seconds_from_first_warn_to_adoption": last["since_first_warn_s"]
                 if last["since_first_warn_s"] is not None else "unknown"})
             for e in last["effects"]:
@@ -779,7 +780,7 @@ class ComparatorNode(Node):
                     values[f"{e['name']}.{k}"] = f"{v:.6g}" + (f" +- {u:.2g}" if u is not None
                                                               else "")
         if self.last_auto is not None and self.last_auto is not last:
-            values["last_analysis"] = json.dumps(
+            values["last_analysis"] = to_json(
                 {k: v for k, v in self.last_auto.items() if k != "residual"}, default=str)
         self._send(self.pub_diag, msgs.diagnostic(
             msgs.status_name(self, "auto_close_loop"), DiagnosticStatus.OK,

@@ -287,3 +287,36 @@ def test_a_machine_with_its_accelerometer_elsewhere_scales_the_reading(tmp_path)
             after = max(a for _, a in accel[n:n + 1200])
     assert after == pytest.approx(2.0 * before, rel=0.05), (before, after)
     assert sim.R_a == pytest.approx(2.0 * m0.R_a)
+
+
+def test_the_adoption_on_diagnostics_is_strict_json_where_an_uncertainty_is_nan():
+    """An adoption whose uncertainty could not be computed (NaN) and a later analysis whose
+    error is infinite: /diagnostics' adopted_effects and last_analysis parse with a reader that
+    refuses NaN and Infinity (a browser's JSON.parse, jq), the finite values kept."""
+    import json
+
+    def strict(text: str):
+        def refuse(c):
+            raise ValueError(f"not JSON: {c}")
+        return json.loads(text, parse_constant=refuse)
+
+    eff = {"name": "belt_stiffness_loss", "parameters": {"k4": 2500.0},
+           "uncertainty": {"k4": float("nan")}}
+    adopted = {"adopted": True, "effects": [eff], "nrmse_before": 0.2, "nrmse_after": 0.01,
+               "cycles": 6, "analysis_s": 1.0, "since_first_warn_s": None}
+    later = {"adopted": False, "effects": [], "nrmse_before": 0.2,
+             "nrmse_after": float("inf"), "cycles": 6, "analysis_s": 1.0, "residual": "x"}
+    with ros_context():
+        comp = comparator(auto_close_loop=True)
+        try:
+            sent = []
+            comp._send = lambda _pub, msg: sent.append(msg)
+            comp.adoptions, comp.last_auto = [adopted], later
+            comp._diagnose_auto()
+        finally:
+            comp.destroy_node()
+    keys = {kv.key: kv.value for kv in sent[-1].status[0].values}
+    effs = strict(keys["adopted_effects"])
+    assert effs[0]["parameters"] == {"k4": 2500.0} and effs[0]["uncertainty"] == {"k4": None}
+    last = strict(keys["last_analysis"])
+    assert last["nrmse_after"] is None and last["nrmse_before"] == 0.2 and "residual" not in last
