@@ -57,7 +57,10 @@ LATER_SHARE = 0.5      # an effect added to others must also halve what is left 
 DARK_SHARE = 0.75      # ... and remove three quarters of it if it did not rank in the first
 PROMISING = 4          # round's best four (a friction increase under a lone backlash took
                        # 63 % of the impact's model error; under a cam bump, 80 % of its own)
-WELL_SHARE = 0.9       # a first effect that removes less is tried with every second
+WELL_SHARE = 0.9       # a first effect that removes less is tried with every second ...
+LEFT_OVER = 25.0       # ... as is one that leaves this many times the floor's mean square (a
+                       # play fitted 7 % large without the unbalance that rattles it, 255.1
+                       # rpm: 93 % of the error above the floor removed, 53x the floor left)
 OWN_REPEAT_MAX = 0.01  # the twin's own cycle-to-cycle change joins the floor, up to this
 STEP_FLOOR_MAX = 0.05  # a play's impacts move the twin 1-4 % at twice its steps; more is the
                        # finer twin on another steady response (0.48 at 200 rpm on one machine)
@@ -495,7 +498,7 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
                         f"{cur_lone:.4f}  {_fmt(real_of(lone)[0].parameters)}")
                     chosen, cur = lone, cur_lone
             gain = prev**2 - cur**2
-            partial = first and gain < WELL_SHARE * excess
+            partial = first and _partial(gain, excess, cur**2, floor2)
             reason = (f"{_names(real_of(chosen))} remove"
                       f"{'s' if len(real_of(chosen)) == 1 else ''} "
                       f"{100 * gain / excess:.0f} % of the error above the floor")
@@ -942,6 +945,13 @@ def _profile_scan(exps: list[Experiment], model: Effects, cheap: bool = False) -
         if err < best[0]:
             best = (err, cand)
     return best[1]
+
+
+def _partial(gain: float, excess: float, left: float, floor2: float) -> bool:
+    """Whether a first effect that removed gain of the mean-square error excess above the
+    floor (floor2), leaving mean square left, explains only part of the recording: its size
+    is then scanned under every second (the partial round)."""
+    return gain < WELL_SHARE * excess or left >= LEFT_OVER * floor2
 
 
 def _resized(e: Effect, factors: tuple[float, ...]) -> list[Effect]:

@@ -122,6 +122,27 @@ def test_two_effects_at_once_are_both_found_and_fitted(tmp_path):  # friction (b
 
 
 @pytest.mark.slow
+@pytest.mark.release  # 3-4 min; CI has the partial rule (test_selection) and S06's pair
+def test_a_play_that_explains_most_but_leaves_much_is_tried_with_a_second(tmp_path):
+    """A play with the unbalance that rattles it at 255.1 rpm (the pairs' seed-4 draw): the
+    play alone, 7 % large, removes 93 % of the error above the floor but leaves 0.17 against a
+    floor of 0.024, and the unbalance refitted on that size takes nothing (0.04 N m): the play
+    was named alone. What it leaves makes it partial, the unbalance's whole fit runs at the
+    play's sizes nearest its own (its linear screen gives 0.03-0.12 N m at every size), and
+    both are named, right."""
+    effects = (Effect("cam_backlash", {"g3": 0.0027974}),
+               Effect("rocker_unbalance", {"torque": 0.91279, "phase": 4.7313}))
+    rec = simulate(PlantConfig(rpm=255.05655, cycles=10, noise_rel=0.003, seed=797334),
+                   list(effects))
+    r = run(tmp_path, rec)
+    found = {e["name"]: e for e in r["effects"]}
+    assert sorted(found) == sorted(e.name for e in effects), (effects, r["effects"])
+    for e in effects:
+        assert not parameters_off(e, found[e.name], rel=0.05, deg=3.0), (e, found[e.name])
+    assert r["error_after"]["nrmse"] < 0.02, r["error_after"]
+
+
+@pytest.mark.slow
 def test_two_effects_on_the_response_the_machine_is_on(tmp_path):
     """An unbalance with a meshing error at 396.4 rpm (the pairs' seed-2 draw): the plant runs
     on a response of that machine the solves from the nominal branch do not reach, and a speed

@@ -546,3 +546,36 @@ def test_stretched_scales_each_effects_size_and_a_drifts_change():
     assert out[4].parameters["Mf2"] == pytest.approx(m.Mf2 + 2.2)
     assert out[5].parameters["amplitude"] == 0.02  # the ripple's bound
     assert stretched(m, model, 1.0) == model
+
+
+@pytest.mark.slow  # 1-1.5 min
+def test_a_first_effect_that_leaves_much_is_partial_and_its_pair_scan_finds_the_second():
+    """A play with the unbalance that rattles it at 255.1 rpm (the pairs' seed-4 draw): the
+    play alone, fitted 7 % large, removed 93 % of the error above the floor, so it was not
+    partial by its share, and the unbalance refitted on that size takes nothing: the play was
+    named alone at 0.17, 7x the floor. What it leaves makes it partial; its size scanned under
+    the unbalance reaches the truth's hole (the unbalance at 0.91 N m, the play within 2 %)."""
+    from ked_twin.analysis.selection import _fit_err, _partial
+
+    play = {"g3": 0.0027974}
+    unbalance = {"torque": 0.91279, "phase": 4.7313}
+    rec = simulate(PlantConfig(rpm=255.05655, cycles=10, noise_rel=0.003, seed=797334),
+                   [{"name": "cam_backlash", "parameters": play},
+                    {"name": "rocker_unbalance", "parameters": unbalance}])
+    exps = _experiments(rec)
+    for e in exps:  # its estimate, -1.4 deg, is below analyse's START_OFFSET_DEG: left at 0
+        e.ev.set_offset(0.0)
+    alone = (Effect("cam_backlash", {"g3": 0.002988}),)
+    left = _fit_err(exps, alone) ** 2
+    floor2 = 0.0236**2  # the floor with the play (its step sensitivity), as the analysis said
+    excess = 0.657**2 - floor2
+    assert left > 25 * floor2, left
+    assert _partial(0.93 * excess, excess, left, floor2)
+    assert not _partial(0.93 * excess, excess, 4 * floor2, floor2)
+    assert _partial(0.8 * excess, excess, 4 * floor2, floor2)
+    on_top = Effect("rocker_unbalance", {"torque": 0.039, "phase": 5.757})
+    out = _profile_scan(exps, (*alone, on_top), cheap=True)
+    assert [e.name for e in out] == ["cam_backlash", "rocker_unbalance"]
+    assert out[0].parameters["g3"] == pytest.approx(play["g3"], rel=0.02), out
+    assert out[1].parameters["torque"] == pytest.approx(unbalance["torque"], rel=0.05), out
+    assert _fit_err(exps, out) < 0.03
