@@ -58,9 +58,10 @@ DARK_SHARE = 0.75      # ... and remove three quarters of it if it did not rank 
 PROMISING = 4          # round's best four (a friction increase under a lone backlash took
                        # 63 % of the impact's model error; under a cam bump, 80 % of its own)
 WELL_SHARE = 0.9       # a first effect that removes less is tried with every second ...
-LEFT_OVER = 25.0       # ... as is one that leaves this many times the floor's mean square (a
-                       # play fitted 7 % large without the unbalance that rattles it, 255.1
-                       # rpm: 93 % of the error above the floor removed, 53x the floor left)
+LEFT_OVER = 25.0       # ... as is one that leaves this many times the floor's mean square
+                       # (the nominal twin's, floor2_of; a play fitted 7 % large without the
+                       # unbalance that rattles it, 255.1 rpm: 93 % of the error above the
+                       # floor removed, 0.17 left, 120x the floor and 53x with the play's step)
 OWN_REPEAT_MAX = 0.01  # the twin's own cycle-to-cycle change joins the floor, up to this
 STEP_FLOOR_MAX = 0.05  # a play's impacts move the twin 1-4 % at twice its steps; more is the
                        # finer twin on another steady response (0.48 at 200 rpm on one machine)

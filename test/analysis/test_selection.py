@@ -555,7 +555,7 @@ def test_a_first_effect_that_leaves_much_is_partial_and_its_pair_scan_finds_the_
     partial by its share, and the unbalance refitted on that size takes nothing: the play was
     named alone at 0.17, 7x the floor. What it leaves makes it partial; its size scanned under
     the unbalance reaches the truth's hole (the unbalance at 0.91 N m, the play within 2 %)."""
-    from ked_twin.analysis.selection import _fit_err, _partial
+    from ked_twin.analysis.selection import _fit_err, _partial, floor2_of
 
     play = {"g3": 0.0027974}
     unbalance = {"torque": 0.91279, "phase": 4.7313}
@@ -567,8 +567,8 @@ def test_a_first_effect_that_leaves_much_is_partial_and_its_pair_scan_finds_the_
         e.ev.set_offset(0.0)
     alone = (Effect("cam_backlash", {"g3": 0.002988}),)
     left = _fit_err(exps, alone) ** 2
-    floor2 = 0.0236**2  # the floor with the play (its step sensitivity), as the analysis said
-    excess = 0.657**2 - floor2
+    floor2 = floor2_of(exps)
+    excess = _fit_err(exps, ()) ** 2 - floor2
     assert left > 25 * floor2, left
     assert _partial(0.93 * excess, excess, left, floor2)
     assert not _partial(0.93 * excess, excess, 4 * floor2, floor2)
