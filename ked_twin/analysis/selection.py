@@ -7,9 +7,10 @@ cycles, it removes at least half of the current model's mean-square error above 
 (the measured cycle-to-cycle spread, the twin's own, and its floor against a real machine:
 a twin whose cycle repeats to 0.8 % near a bifurcation matches no better); when no
 single effect does but one removes a fifth, pairs of effects are tried (a worn machine rarely
-has one fault), and so they are where the first removes half but not nine tenths (a play fitted
-without the unbalance that rattles it takes a wrong size, and what it rattles against does not
-help alone). At most three; then every parameter is refined jointly. Where the machine does
+has one fault), and so they are where the first removes half but not nine tenths, or leaves
+25 times the floor's mean square with its own step sensitivity (a play fitted without the
+unbalance that rattles it takes a wrong size, and what it rattles against does not help
+alone). At most three; then every parameter is refined jointly. Where the machine does
 not repeat its cycle at the recorded speed, no effect is blamed for the spread. Once effects
 are taken, the floor for the next grows by what they add to the twin's own step sensitivity
 (its answer at twice the integration steps): a play's impacts make the twin's cycle a few
@@ -58,10 +59,10 @@ DARK_SHARE = 0.75      # ... and remove three quarters of it if it did not rank 
 PROMISING = 4          # round's best four (a friction increase under a lone backlash took
                        # 63 % of the impact's model error; under a cam bump, 80 % of its own)
 WELL_SHARE = 0.9       # a first effect that removes less is tried with every second ...
-LEFT_OVER = 25.0       # ... as is one that leaves this many times the floor's mean square
-                       # (the nominal twin's, floor2_of; a play fitted 7 % large without the
+LEFT_OVER = 25.0       # ... as is one that leaves this many times the floor's mean square,
+                       # its own step sensitivity in it (a play fitted 7 % large without the
                        # unbalance that rattles it, 255.1 rpm: 93 % of the error above the
-                       # floor removed, 0.17 left, 120x the floor and 53x with the play's step)
+                       # floor removed, 0.17 left, 53x the floor with the play, 0.024)
 OWN_REPEAT_MAX = 0.01  # the twin's own cycle-to-cycle change joins the floor, up to this
 STEP_FLOOR_MAX = 0.05  # a play's impacts move the twin 1-4 % at twice its steps; more is the
                        # finer twin on another steady response (0.48 at 200 rpm on one machine)
@@ -407,7 +408,9 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
     cur = pooled(exps, "select", chosen, weighted=True)[0]
     say(f"nominal twin: select nrmse {cur:.4f}, floor {floor:.4f}")
     reason = ""
-    partial = False  # the first effect removed less than WELL_SHARE of the excess
+    partial = False  # the first effect removed less than WELL_SHARE of the excess, or left
+    #                  LEFT_OVER x the floor with it (judged once that floor is known)
+    took_first = False  # the first effect was taken in the last round, alone
     ties: dict[str, list[str]] = {}  # per effect taken: the candidates as good in its round
     floor2_0 = floor2
     while len(real_of(chosen)) < MAX_EFFECTS:
@@ -441,6 +444,9 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
             reason = (f"the remaining error ({cur:.4f}) is within the floor "
                       f"({math.sqrt(floor2):.4f}{why}): nothing left to explain")
             break
+        if took_first and len(real_of(chosen)) == 1:
+            partial = partial or cur**2 >= LEFT_OVER * floor2
+        took_first = False
         names = [n for n in candidates if n not in {e.name for e in chosen}]
         if not names:
             break
@@ -499,7 +505,7 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
                         f"{cur_lone:.4f}  {_fmt(real_of(lone)[0].parameters)}")
                     chosen, cur = lone, cur_lone
             gain = prev**2 - cur**2
-            partial = first and _partial(gain, excess, cur**2, floor2)
+            partial, took_first = first and gain < WELL_SHARE * excess, first
             reason = (f"{_names(real_of(chosen))} remove"
                       f"{'s' if len(real_of(chosen)) == 1 else ''} "
                       f"{100 * gain / excess:.0f} % of the error above the floor")
@@ -946,13 +952,6 @@ def _profile_scan(exps: list[Experiment], model: Effects, cheap: bool = False) -
         if err < best[0]:
             best = (err, cand)
     return best[1]
-
-
-def _partial(gain: float, excess: float, left: float, floor2: float) -> bool:
-    """Whether a first effect that removed gain of the mean-square error excess above the
-    floor (floor2), leaving mean square left, explains only part of the recording: its size
-    is then scanned under every second (the partial round)."""
-    return gain < WELL_SHARE * excess or left >= LEFT_OVER * floor2
 
 
 def _resized(e: Effect, factors: tuple[float, ...]) -> list[Effect]:

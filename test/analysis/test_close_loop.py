@@ -122,14 +122,13 @@ def test_two_effects_at_once_are_both_found_and_fitted(tmp_path):  # friction (b
 
 
 @pytest.mark.slow
-@pytest.mark.release  # 3-4 min; CI has the partial rule (test_selection) and S06's pair
+@pytest.mark.release  # 2-4 min; CI has the partial rule (test_selection) and S06's pair
 def test_a_play_that_explains_most_but_leaves_much_is_tried_with_a_second(tmp_path):
     """A play with the unbalance that rattles it at 255.1 rpm (the pairs' seed-4 draw): the
-    play alone, 7 % large, removes 93 % of the error above the floor but leaves 0.17 against a
-    floor of 0.024, and the unbalance refitted on that size takes nothing (0.04 N m): the play
-    was named alone. What it leaves makes it partial, the unbalance's whole fit runs at the
-    play's sizes nearest its own (its linear screen gives 0.03-0.12 N m at every size), and
-    both are named, right."""
+    play alone, fitted 7 % large, removes 93 % of the error above the floor but leaves 0.17,
+    53x the floor's mean square with the play (0.024), and the unbalance refitted on that
+    size takes nothing (0.04 N m): the play was named alone. What it leaves makes it partial,
+    its size is scanned under each second, and both are named, right."""
     effects = (Effect("cam_backlash", {"g3": 0.0027974}),
                Effect("rocker_unbalance", {"torque": 0.91279, "phase": 4.7313}))
     rec = simulate(PlantConfig(rpm=255.05655, cycles=10, noise_rel=0.003, seed=797334),

@@ -548,34 +548,49 @@ def test_stretched_scales_each_effects_size_and_a_drifts_change():
     assert stretched(m, model, 1.0) == model
 
 
-@pytest.mark.slow  # 1-1.5 min
-def test_a_first_effect_that_leaves_much_is_partial_and_its_pair_scan_finds_the_second():
-    """A play with the unbalance that rattles it at 255.1 rpm (the pairs' seed-4 draw): the
-    play alone, fitted 7 % large, removed 93 % of the error above the floor, so it was not
-    partial by its share, and the unbalance refitted on that size takes nothing: the play was
-    named alone at 0.17, 7x the floor. What it leaves makes it partial; its size scanned under
-    the unbalance reaches the truth's hole (the unbalance at 0.91 N m, the play within 2 %)."""
-    from ked_twin.analysis.selection import _fit_err, _partial, floor2_of
+@pytest.mark.parametrize("times_floor, partial", [(53.0, True), (18.0, False)])
+def test_a_first_effect_that_leaves_much_above_its_floor_is_tried_with_every_second(
+        monkeypatch, times_floor, partial):
+    """A first effect that removes 95 % of the error above the floor (more than WELL_SHARE) is
+    still partial where it leaves LEFT_OVER x the floor with its own step sensitivity: a play
+    fitted 7 % large without the unbalance that rattles it (255.1 rpm, the pairs' seed-4 draw)
+    left 53x, and was named alone. Partial, its size is scanned under every second (the
+    partial round, _Round with the positional seconds deferred); else the plain round
+    (_fit_all). The fits, errors and floors are stubbed: what is checked is the decision."""
+    from types import SimpleNamespace
 
-    play = {"g3": 0.0027974}
-    unbalance = {"torque": 0.91279, "phase": 4.7313}
-    rec = simulate(PlantConfig(rpm=255.05655, cycles=10, noise_rel=0.003, seed=797334),
-                   [{"name": "cam_backlash", "parameters": play},
-                    {"name": "rocker_unbalance", "parameters": unbalance}])
-    exps = _experiments(rec)
-    for e in exps:  # its estimate, -1.4 deg, is below analyse's START_OFFSET_DEG: left at 0
-        e.ev.set_offset(0.0)
-    alone = (Effect("cam_backlash", {"g3": 0.002988}),)
-    left = _fit_err(exps, alone) ** 2
-    floor2 = floor2_of(exps)
-    excess = _fit_err(exps, ()) ** 2 - floor2
-    assert left > 25 * floor2, left
-    assert _partial(0.93 * excess, excess, left, floor2)
-    assert not _partial(0.93 * excess, excess, 4 * floor2, floor2)
-    assert _partial(0.8 * excess, excess, 4 * floor2, floor2)
-    on_top = Effect("rocker_unbalance", {"torque": 0.039, "phase": 5.757})
-    out = _profile_scan(exps, (*alone, on_top), cheap=True)
-    assert [e.name for e in out] == ["cam_backlash", "rocker_unbalance"]
-    assert out[0].parameters["g3"] == pytest.approx(play["g3"], rel=0.02), out
-    assert out[1].parameters["torque"] == pytest.approx(unbalance["torque"], rel=0.05), out
-    assert _fit_err(exps, out) < 0.03
+    import ked_twin.analysis.selection as sel
+
+    class ReachedError(Exception):
+        pass
+
+    ev = SimpleNamespace(nominal_change=0.002, nominal_periodic=True)
+    exps = [SimpleNamespace(spread=0.005, ev=ev)]
+    floor2 = sel.floor2_of(exps)
+    cur0 = 0.6
+    left = cur0 * np.sqrt(0.05 + 0.95 * floor2 / cur0**2)  # 95 % of the excess removed
+    step2 = left**2 / times_floor - floor2  # the floor with the play: left**2 / times_floor
+    play = sel.Candidate("cam_backlash", {"g3": 0.003}, (), select_nrmse=left, fit_nrmse=left)
+    rounds: list[str] = []
+
+    def fit_all(_exps, names, base, *_a):
+        rounds.append("plain")
+        if base:
+            raise ReachedError("plain")
+        return [play]
+
+    def partial_round(_exps, names, base, *_a, **k):
+        assert k.get("defer") == sel.fx.POSITIONAL
+        raise ReachedError("partial")
+
+    monkeypatch.setattr(sel, "pooled", lambda _e, _p, model, weighted=False: (
+        (left if model else cur0), 0.0))
+    monkeypatch.setattr(sel, "_fit_all", fit_all)
+    monkeypatch.setattr(sel, "_Round", partial_round)
+    monkeypatch.setattr(sel, "_rescan_alone", lambda _e, model: model)
+    monkeypatch.setattr(sel, "other_branch", lambda *_a, **_k: None)
+    monkeypatch.setattr(sel, "step_floor2", lambda _e, _m: step2)
+    with pytest.raises(ReachedError) as got:
+        sel.select(exps, ("cam_backlash", "rocker_unbalance"), lambda _s: None, workers=1)
+    assert str(got.value) == ("partial" if partial else "plain"), rounds
+    assert rounds == (["plain"] if partial else ["plain", "plain"])
