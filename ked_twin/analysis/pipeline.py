@@ -188,6 +188,8 @@ def analyse(recordings: list[tuple[Recording, str]], m: Machine,
         notes += e.notes
     phi, u = offsets[0]
     sel = select(exps, candidates + fx.NUISANCE, say, workers)
+    if sel.unexplained:
+        notes.insert(0, sel.unexplained)
     corr = [e for e in sel.effects if e.name in fx.NUISANCE]
     if corr:
         k = sel.effects.index(corr[0])

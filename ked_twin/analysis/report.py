@@ -77,6 +77,7 @@ def report_dict(sources: list[str], a: Analysis) -> dict:
         "ambiguous_with": sel.ambiguous,
         "selection": SELECTION,
         "reason": sel.reason,
+        "unexplained": sel.unexplained or None,
         "floor_nrmse": sel.floor,
         "cycle_to_cycle_spread": [e.spread for e in a.experiments],
         "nominal_twin_repeats": periodic,
@@ -238,6 +239,8 @@ def summary(r: dict, residual_line: str) -> str:
                 lines.append(f"    as good within the noise: {', '.join(e['ambiguous_with'])}")
     else:
         lines.append(f"  effect: none ({r['reason']})")
+    if r.get("unexplained"):
+        lines.append(f"  {r['unexplained']}")
     lines.append(f"  after: nrmse {r['error_after']['nrmse']:.4f}, rms "
                  f"{r['error_after']['rms']:.1f} rad/s^2 (evaluated cycles)")
     for x in r.get("transfer", []):

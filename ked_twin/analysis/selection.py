@@ -232,6 +232,8 @@ class Selection:
     ambiguous: list[str] = field(default_factory=list)   # every effect's ties together
     ties: list[list[str]] = field(default_factory=list)   # per effect
     uncertainty: list[dict[str, float]] = field(default_factory=list)
+    unexplained: str = ""  # what is left is LEFT_OVER x the floor's mean square or more
+
 
 
 # the fitters from the dearest (model runs and seconds, measured): started first, so that the
@@ -542,10 +544,30 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
             kept = real_of(sel.effects)
             sel.reason += (f"; refined together, {_names(kept)} explain"
                            f"{'s' if len(kept) == 1 else ''} as much without the others")
+    sel.unexplained = _unexplained(exps, sel.effects, floor2)
     sel.ties = [ties.get(e.name, []) for e in sel.effects]
     sel.ambiguous = list(dict.fromkeys(n for t in sel.ties for n in t))
     sel.uncertainty = uncertainties(exps, sel.effects)
     return sel
+
+
+def _unexplained(exps: list[Experiment], effects: Effects, floor2: float) -> str:
+    """Where what the effects taken leave on the select cycles is LEFT_OVER x the floor's mean
+    square or more, a sentence that says so: there is more in the recording than they explain.
+    Not a silent none: at 252.7 rpm a play of 1.58 mrad rattled by an unbalance of 1.73 N m
+    leaves the nominal twin 0.495 NRMSE, 32x the floor; each alone explains nothing (the play
+    at its true size 0.481, the unbalance 0.503) and the truth is a hole of 0.009 whose walls
+    rise to 0.15-0.4 at a tenth off in any parameter, which no search of sizes finds."""
+    left = pooled(exps, "select", effects, weighted=True)[0]
+    if left**2 < LEFT_OVER * floor2:
+        return ""
+    real = real_of(effects)
+    what = (f"{_names(real)} explain{'s' if len(real) == 1 else ''} only part of the recording"
+            if real else "nothing tried explains it")
+    return (f"unexplained: what is left on the select cycles ({left:.4f} NRMSE) is "
+            f"{left / math.sqrt(floor2):.0f}x the floor ({math.sqrt(floor2):.4f}); {what}: the "
+            "machine has something more (effects at once in a narrow hole of the twin's cost, "
+            "or one the twin does not hold)")
 
 
 def refined(exps: list[Experiment], effects: Effects, floor2: float, workers: int = 2
