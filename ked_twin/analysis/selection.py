@@ -712,9 +712,24 @@ def other_branch(exps: list[Experiment], effects: Effects, say: Callable[[str], 
     return _with_offset(model, d) if abs(d - _offset_deg(model)) > 1e-3 else model
 
 
+STEP_STRETCH = (0.99, 0.995, 1.0, 1.005, 1.01)  # the effects' sizes the step floor is the
+#                                               median over
+
+
 def step_floor2(exps: list[Experiment], effects: Effects) -> float:
     """Mean square (relative to the select cycles', as pooled) that the effects add to how far
-    the twin's answer moves at twice its integration steps, over the nominal twin's own."""
+    the twin's answer moves at twice its integration steps, over the nominal twin's own: the
+    median over their sizes within 1 % (STEP_STRETCH). Where the effects make the twin rattle,
+    that move jumps with the smallest change: at 344.9 rpm with a 1.68 N m unbalance it was 0,
+    0.008, 0.004, 0, 0.005, 0.020, 0.013 and 0.037 NRMSE over torques 0.3 % apart, and the one
+    at the fitted torque (0.018) had stopped the selection with an 0.75 mrad meshing error
+    unnamed."""
+    m = exps[0].ev.m
+    return float(np.median([_step_floor2_at(exps, stretched(m, effects, s))
+                            for s in STEP_STRETCH]))
+
+
+def _step_floor2_at(exps: list[Experiment], effects: Effects) -> float:
     num = den = 0.0
     for e in exps:
         fine, w = e.ev.finer(), 1.0 / e.scale**2
