@@ -577,9 +577,11 @@ class ComparatorNode(Node):
                        "cycles": len(cycles), "residual": line,
                        "analysis_s": time.monotonic() - t_start,
                        "since_first_warn_s": (time.monotonic() - t_warn
-                                              if t_warn is not None else None)}
+                                              if t_warn is not None else None),
+                       "unexplained": report.get("unexplained")}
             if not effs:
-                outcome["adopted"], why = False, "no effect explains the residual"
+                outcome["adopted"], why = False, (report.get("unexplained")
+                                                  or "no effect explains the residual")
             elif not after <= (1.0 - gain) * before:
                 outcome["adopted"], why = False, (f"error {before:.3f} -> {after:.3f} is not "
                                                   f"{gain:g} of it better")

@@ -320,3 +320,29 @@ def test_the_adoption_on_diagnostics_is_strict_json_where_an_uncertainty_is_nan(
     assert effs[0]["parameters"] == {"k4": 2500.0} and effs[0]["uncertainty"] == {"k4": None}
     last = strict(keys["last_analysis"])
     assert last["nrmse_after"] is None and last["nrmse_before"] == 0.2 and "residual" not in last
+
+
+def test_an_unexplained_residual_is_said_as_the_reason_nothing_was_adopted():
+    """An automatic analysis that names nothing while the residual is far above the floor: the
+    state and /diagnostics give the analysis's `unexplained` as the reason, not a bare 'no
+    effect explains the residual' that reads like a healthy machine."""
+    import json
+
+    said = ("unexplained: what is left on the select cycles (0.4949 NRMSE) is 32x the floor "
+            "(0.0155); nothing tried explains it")
+    report = {"error_before": {"nrmse": 0.495}, "error_after": {"nrmse": 0.495},
+              "effects": [], "unexplained": said}
+    with ros_context():
+        comp = comparator(auto_close_loop=True)
+        try:
+            sent = []
+            comp._send = lambda _pub, msg: sent.append(msg)
+            comp._analyse = lambda _cycles, _base, by: (None, report, "residual", "")
+            comp._analysing.acquire()  # as _watch holds it when it starts the worker
+            comp._auto_fit([(0.0, 0.24)] * 6, comp._twin_gen, None)
+            state = comp.auto_state
+        finally:
+            comp.destroy_node()
+    assert state == f"not adopted ({said})"
+    keys = {kv.key: kv.value for kv in sent[-1].status[0].values}
+    assert json.loads(keys["last_analysis"])["unexplained"] == said
