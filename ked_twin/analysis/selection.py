@@ -235,7 +235,6 @@ class Selection:
     unexplained: str = ""  # what is left is LEFT_OVER x the floor's mean square or more
 
 
-
 # the fitters from the dearest (model runs and seconds, measured): started first, so that the
 # two workers finish together
 DEAREST_FIRST = ("process_load", "rocker_unbalance", "input_speed_ripple", "cam_profile_error",
@@ -721,7 +720,7 @@ def step_floor2(exps: list[Experiment], effects: Effects, floor2: float) -> floa
     the twin's answer moves at twice its integration steps, over the nominal twin's own; where
     that is more than the nominal floor's (floor2), the median over their sizes within 1 %
     (STEP_STRETCH). Where the effects make the twin rattle, the move jumps with the smallest
-    change: at 344.9 rpm with a 1.68 N m unbalance it was 0, 0.008, 0.004, 0, 0.005, 0.020,
+    change: at 344.9 rpm with a 1.68 N m unbalance it was 0, 0, 0.008, 0.004, 0, 0.005, 0.020,
     0.013 and 0.037 NRMSE over torques 0.3 % apart, and the one at the fitted torque (0.018)
     had stopped the selection with an 0.75 mrad meshing error unnamed. A smooth effect's few
     per mille are taken as they are (they hardly move the stop)."""
