@@ -429,7 +429,7 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
                     e.ev.unbranch(moved)
                 say(f"  on that response the select cycles leave {cur_there:.4f}: not used")
         if real_of(chosen):  # what the effects taken add to the twin's own floor
-            step2 = step_floor2(exps, chosen, floor2_0)
+            step2 = step_floor2(exps, chosen)
             if step2 > STEP_FLOOR_MAX**2:  # another branch at twice the steps, not a step error
                 say(f"  the twin at twice its steps with {_names(real_of(chosen))} moved "
                     f"{math.sqrt(step2):.4f} (another steady response): its step sensitivity "
@@ -711,28 +711,9 @@ def other_branch(exps: list[Experiment], effects: Effects, say: Callable[[str], 
     return _with_offset(model, d) if abs(d - _offset_deg(model)) > 1e-3 else model
 
 
-STEP_STRETCH = (0.99, 0.995, 1.0, 1.005, 1.01)  # the effects' sizes the step floor is the
-#                                               median over
-
-
-def step_floor2(exps: list[Experiment], effects: Effects, floor2: float) -> float:
+def step_floor2(exps: list[Experiment], effects: Effects) -> float:
     """Mean square (relative to the select cycles', as pooled) that the effects add to how far
-    the twin's answer moves at twice its integration steps, over the nominal twin's own; where
-    that is more than the nominal floor's (floor2), the median over their sizes within 1 %
-    (STEP_STRETCH). Where the effects make the twin rattle, the move jumps with the smallest
-    change: at 344.9 rpm with a 1.68 N m unbalance it was 0, 0, 0.008, 0.004, 0, 0.005, 0.020,
-    0.013 and 0.037 NRMSE over torques 0.3 % apart, and the one at the fitted torque (0.018)
-    had stopped the selection with an 0.75 mrad meshing error unnamed. A smooth effect's few
-    per mille are taken as they are (they hardly move the stop)."""
-    at = _step_floor2_at(exps, effects)
-    if at <= floor2:
-        return at
-    m = exps[0].ev.m
-    return float(np.median([at if s == 1.0 else _step_floor2_at(exps, stretched(m, effects, s))
-                            for s in STEP_STRETCH]))
-
-
-def _step_floor2_at(exps: list[Experiment], effects: Effects) -> float:
+    the twin's answer moves at twice its integration steps, over the nominal twin's own."""
     num = den = 0.0
     for e in exps:
         fine, w = e.ev.finer(), 1.0 / e.scale**2

@@ -51,15 +51,14 @@ def test_a_play_raises_the_floor_and_an_unbalance_does_not():
     77 % of what a lone play left, which was the impacts' mismatch, not a second fault)."""
     import math
 
-    from ked_twin.analysis.selection import MODEL_FLOOR, floor2_of, step_floor2
+    from ked_twin.analysis.selection import MODEL_FLOOR, step_floor2
 
     g3 = 0.00226
     rec = simulate(PlantConfig(rpm=259.0, cycles=6, seed=9, noise_rel=0.003),
                    [{"name": "cam_backlash", "parameters": {"g3": g3}}])
     exps = _experiments(rec)
-    play = step_floor2(exps, (Effect("cam_backlash", {"g3": g3}),), floor2_of(exps))
-    unbalance = step_floor2(exps, (Effect("rocker_unbalance", {"torque": 0.9, "phase": 2.1}),),
-                            floor2_of(exps))
+    play = step_floor2(exps, (Effect("cam_backlash", {"g3": g3}),))
+    unbalance = step_floor2(exps, (Effect("rocker_unbalance", {"torque": 0.9, "phase": 2.1}),))
     assert math.sqrt(play) > 0.3 * MODEL_FLOOR, play
     assert math.sqrt(unbalance) < 0.3 * math.sqrt(play), (play, unbalance)
 
@@ -592,7 +591,7 @@ def test_a_first_effect_that_leaves_much_above_its_floor_is_tried_with_every_sec
     monkeypatch.setattr(sel, "_Round", partial_round)
     monkeypatch.setattr(sel, "_rescan_alone", lambda _e, model: model)
     monkeypatch.setattr(sel, "other_branch", lambda *_a, **_k: None)
-    monkeypatch.setattr(sel, "step_floor2", lambda _e, _m, _f: step2)
+    monkeypatch.setattr(sel, "step_floor2", lambda _e, _m: step2)
     with pytest.raises(ReachedError) as got:
         sel.select(exps, ("cam_backlash", "rocker_unbalance"), lambda _s: None, workers=1)
     assert str(got.value) == ("partial" if partial else "plain"), rounds
@@ -637,34 +636,3 @@ def test_a_large_residual_that_nothing_explains_is_said_unexplained(monkeypatch,
          "error_before": {"nrmse": cur0, "rms": 1.0}, "error_after": {"nrmse": cur0, "rms": 1.0},
          "reason": got.reason, "unexplained": got.unexplained}
     assert f"\n  {got.unexplained}\n" in summary(r, "residual")
-
-
-def test_the_step_floor_is_the_median_over_sizes_within_a_percent():
-    """Where effects make the twin rattle, its move at twice its steps jumps with the
-    smallest change of their size (344.9 rpm, a 1.68 N m unbalance: 0 to 0.037 NRMSE over
-    torques 0.3 % apart): the floor they add is the median over STEP_STRETCH, not the one at
-    the fitted size. Stubbed twins whose fine answer moves by a size-dependent amount: the
-    floor is the middle of the five, whatever the fitted size alone gives; a move below the
-    nominal floor is taken as it is."""
-    from types import SimpleNamespace
-
-    import ked_twin.analysis.selection as sel
-
-    grid = np.arange(50) / 50.0  # one whole period: sin and cos alike in mean square
-    moves = {0.99: 0.01, 0.995: 0.0, 1.0: 0.08, 1.005: 0.02, 1.01: 0.03}  # at 1.0: a jump
-
-    def answer(effects, fine: bool) -> np.ndarray:
-        unb = [e for e in effects if e.name == "rocker_unbalance"]
-        if not unb or not fine:
-            return np.sin(2 * np.pi * grid)
-        s = round(unb[0].parameters["torque"] / 1.7, 4)
-        return np.sin(2 * np.pi * grid) + moves[s] * np.sqrt(2.0) * np.cos(2 * np.pi * grid)
-
-    finer = SimpleNamespace(predict=lambda x: answer(x, True))
-    ev = SimpleNamespace(m=nominal(), finer=lambda: finer, predict=lambda x: answer(x, False))
-    exps = [SimpleNamespace(ev=ev, scale=1.0, select=np.sqrt(2.0) * np.sin(2 * np.pi * grid)[
-        None, :].repeat(2, axis=0))]
-    unb = (Effect("rocker_unbalance", {"torque": 1.7, "phase": 1.0}),)
-    assert sel._step_floor2_at(exps, unb) == pytest.approx(0.08**2, rel=1e-2)
-    assert sel.step_floor2(exps, unb, 0.015**2) == pytest.approx(0.02**2, rel=1e-2)
-    assert sel.step_floor2(exps, unb, 0.09**2) == pytest.approx(0.08**2, rel=1e-2)  # small
