@@ -414,6 +414,7 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
     took_first = False  # the first effect was taken in the last round, alone
     ties: dict[str, list[str]] = {}  # per effect taken: the candidates as good in its round
     floor2_0 = floor2
+    floored: set[str] = set()  # the effects whose step sensitivity floor2 holds
     while len(real_of(chosen)) < MAX_EFFECTS:
         moved = (other_branch(exps, chosen, say, workers)
                  if real_of(chosen) and cur**2 >= STOP * floor2 else None)
@@ -435,7 +436,7 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
                     f"{math.sqrt(step2):.4f} (another steady response): its step sensitivity "
                     f"taken as {STEP_FLOOR_MAX}")
                 step2 = STEP_FLOOR_MAX**2
-            floor2 = floor2_0 + step2
+            floor2, floored = floor2_0 + step2, {e.name for e in real_of(chosen)}
             say(f"  floor with {_names(real_of(chosen))}: "
                 f"{math.sqrt(floor2):.4f} (the twin's own step sensitivity with them)")
         if cur**2 < STOP * floor2:
@@ -543,6 +544,9 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
             kept = real_of(sel.effects)
             sel.reason += (f"; refined together, {_names(kept)} explain"
                            f"{'s' if len(kept) == 1 else ''} as much without the others")
+    if {e.name for e in real_of(sel.effects)} != floored:  # a third taken, or one pruned
+        floor2 = floor2_0 + (min(step_floor2(exps, sel.effects), STEP_FLOOR_MAX**2)
+                             if real_of(sel.effects) else 0.0)
     sel.unexplained = _unexplained(exps, sel.effects, floor2)
     sel.ties = [ties.get(e.name, []) for e in sel.effects]
     sel.ambiguous = list(dict.fromkeys(n for t in sel.ties for n in t))
@@ -552,7 +556,8 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
 
 def _unexplained(exps: list[Experiment], effects: Effects, floor2: float) -> str:
     """Where what the effects taken leave on the select cycles is LEFT_OVER x the floor's mean
-    square or more, a sentence that says so: there is more in the recording than they explain.
+    square or more (floor2: with their own step sensitivity, where any are taken), a sentence
+    that says so: there is more in the recording than they explain.
     Not a silent none: at 252.7 rpm a play of 1.58 mrad rattled by an unbalance of 1.73 N m
     leaves the nominal twin 0.495 NRMSE, 32x the floor; each alone explains nothing (the play
     at its true size 0.481, the unbalance 0.503) and the truth is a hole of 0.009 whose walls
@@ -563,10 +568,11 @@ def _unexplained(exps: list[Experiment], effects: Effects, floor2: float) -> str
     real = real_of(effects)
     what = (f"{_names(real)} explain{'s' if len(real) == 1 else ''} only part of the recording"
             if real else "nothing tried explains it")
+    with_ = ", the twin's own step sensitivity with them in it" if real else ""
     return (f"unexplained: what is left on the select cycles ({left:.4f} NRMSE) is "
-            f"{left / math.sqrt(floor2):.0f}x the floor ({math.sqrt(floor2):.4f}); {what}: the "
-            "machine has something more (effects at once in a narrow hole of the twin's cost, "
-            "or one the twin does not hold)")
+            f"{left / math.sqrt(floor2):.0f}x the floor's NRMSE ({math.sqrt(floor2):.4f}"
+            f"{with_}); {what}: the machine has something more (effects at once in a narrow "
+            "hole of the twin's cost, or one the twin does not hold)")
 
 
 def refined(exps: list[Experiment], effects: Effects, floor2: float, workers: int = 2

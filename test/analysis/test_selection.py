@@ -601,7 +601,7 @@ def test_a_first_effect_that_leaves_much_above_its_floor_is_tried_with_every_sec
 @pytest.mark.parametrize("cur0, said", [(0.495, True), (0.05, False)])
 def test_a_large_residual_that_nothing_explains_is_said_unexplained(monkeypatch, cur0, said):
     """Where no candidate removes a fifth of what the nominal twin leaves, nothing is named;
-    where that is LEFT_OVER x the floor's mean square or more (0.495 NRMSE, 31x the floor: a
+    where that is LEFT_OVER x the floor's mean square or more (0.495 NRMSE, about 30x the floor: a
     play rattled by a large unbalance, 252.7 rpm, whose truth is a hole no search of sizes
     finds), the selection says so, and the summary prints it: not a silent none. Near the
     floor (0.05, 3x) it says nothing. The fits and errors are stubbed: what is checked is the
@@ -616,7 +616,7 @@ def test_a_large_residual_that_nothing_explains_is_said_unexplained(monkeypatch,
     floor = math.sqrt(sel.floor2_of(exps))
     dent = sel.Candidate("cam_profile_error", {"height": -1e-3, "center_deg": 31.0,
                                                "width_deg": 9.0}, (),
-                         select_nrmse=0.91 * cur0, fit_nrmse=0.91 * cur0)
+                         select_nrmse=0.95 * cur0, fit_nrmse=0.95 * cur0)  # a tenth removed
     monkeypatch.setattr(sel, "pooled", lambda _e, _p, model, weighted=False: (
         dent.select_nrmse if model else cur0, 0.0))
     monkeypatch.setattr(sel, "_fit_all", lambda *_a: [dent])
@@ -628,7 +628,7 @@ def test_a_large_residual_that_nothing_explains_is_said_unexplained(monkeypatch,
         assert got.unexplained == ""
         return
     assert got.unexplained.startswith("unexplained: ")
-    assert f"({cur0:.4f} NRMSE) is {cur0 / floor:.0f}x the floor" in got.unexplained
+    assert f"({cur0:.4f} NRMSE) is {cur0 / floor:.0f}x the floor's NRMSE" in got.unexplained
     assert "nothing tried explains it" in got.unexplained
     r = {"bag": "b", "speeds_rpm": [252.7], "cycles": {"fitted": 5, "selected_on": 2,
                                                       "evaluated": 3},
