@@ -430,13 +430,8 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
                     e.ev.unbranch(moved)
                 say(f"  on that response the select cycles leave {cur_there:.4f}: not used")
         if real_of(chosen):  # what the effects taken add to the twin's own floor
-            step2 = step_floor2(exps, chosen)
-            if step2 > STEP_FLOOR_MAX**2:  # another branch at twice the steps, not a step error
-                say(f"  the twin at twice its steps with {_names(real_of(chosen))} moved "
-                    f"{math.sqrt(step2):.4f} (another steady response): its step sensitivity "
-                    f"taken as {STEP_FLOOR_MAX}")
-                step2 = STEP_FLOOR_MAX**2
-            floor2, floored = floor2_0 + step2, {e.name for e in real_of(chosen)}
+            floor2 = _floor_with(exps, chosen, floor2_0, say)
+            floored = {e.name for e in real_of(chosen)}
             say(f"  floor with {_names(real_of(chosen))}: "
                 f"{math.sqrt(floor2):.4f} (the twin's own step sensitivity with them)")
         if cur**2 < STOP * floor2:
@@ -545,13 +540,28 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
             sel.reason += (f"; refined together, {_names(kept)} explain"
                            f"{'s' if len(kept) == 1 else ''} as much without the others")
     if {e.name for e in real_of(sel.effects)} != floored:  # a third taken, or one pruned
-        floor2 = floor2_0 + (min(step_floor2(exps, sel.effects), STEP_FLOOR_MAX**2)
-                             if real_of(sel.effects) else 0.0)
+        floor2 = _floor_with(exps, sel.effects, floor2_0, lambda _s: None)
     sel.unexplained = _unexplained(exps, sel.effects, floor2)
     sel.ties = [ties.get(e.name, []) for e in sel.effects]
     sel.ambiguous = list(dict.fromkeys(n for t in sel.ties for n in t))
     sel.uncertainty = uncertainties(exps, sel.effects)
     return sel
+
+
+def _floor_with(exps: list[Experiment], effects: Effects, floor2_0: float,
+                say: Callable[[str], None]) -> float:
+    """The floor's mean square with what the effects add to the twin's own step sensitivity
+    (step_floor2) on top of floor2_0, that part capped at STEP_FLOOR_MAX: a larger move is the
+    finer twin on another steady response, not a step error (said)."""
+    if not real_of(effects):
+        return floor2_0
+    step2 = step_floor2(exps, effects)
+    if step2 > STEP_FLOOR_MAX**2:
+        say(f"  the twin at twice its steps with {_names(real_of(effects))} moved "
+            f"{math.sqrt(step2):.4f} (another steady response): its step sensitivity "
+            f"taken as {STEP_FLOOR_MAX}")
+        step2 = STEP_FLOOR_MAX**2
+    return floor2_0 + step2
 
 
 def _unexplained(exps: list[Experiment], effects: Effects, floor2: float) -> str:

@@ -580,7 +580,7 @@ class ComparatorNode(Node):
                                               if t_warn is not None else None),
                        "unexplained": report.get("unexplained")}
             if not effs:
-                outcome["adopted"], why = False, (report.get("unexplained")
+                outcome["adopted"], why = False, (outcome["unexplained"]
                                                   or "no effect explains the residual")
             elif not after <= (1.0 - gain) * before:
                 outcome["adopted"], why = False, (f"error {before:.3f} -> {after:.3f} is not "
