@@ -469,6 +469,7 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
             fits = _fit_all(exps, names, chosen, say, workers, floor2)
             if chosen:
                 fits = _joint_refits(exps, fits, say, workers)
+                fits = _offset_freed(exps, fits, names, chosen, say, workers, floor2)
             if not chosen and "tacho_offset" in candidates:
                 fits = _offset_refits(exps, fits, say, workers, floor2)
                 fits = _offset_undone(exps, fits, names, say, workers, floor2)
@@ -821,6 +822,51 @@ def _offset_undone(exps: list[Experiment], fits: list[Candidate], names: list[st
         old = by[c.name]
         if c.error is None and (old.error is not None or c.fit_nrmse < old.fit_nrmse):
             by[c.name] = c
+    return sorted(by.values(), key=lambda c: c.select_nrmse)
+
+
+def _offset_freed(exps: list[Experiment], fits: list[Candidate], names: list[str],
+                  chosen: Effects, say: Callable[[str], None], workers: int, floor2: float
+                  ) -> list[Candidate]:
+    """Where the effects taken carry a tachometer correction fitted with them (of
+    OFFSET_MOVE_DEG or more), every later candidate fitted again on them without it, then the
+    correction and every continuous parameter refined jointly, the better fit of each kept.
+    An effect that shifts the whole cycle (a friction, a load) looks like a late pulse, and the
+    correction fitted with the first effect alone takes its share: at 369.3 rpm a cam bump
+    took 0.07 deg, under which a friction increase of Mf2 3.53 was fitted 1.39, left 0.0147
+    and lost to a process load (0.0120); fitted without it, Mf2 3.5 leaves 0.006."""
+    off = next((e for e in chosen if e.name == "tacho_offset"), None)
+    if off is None or abs(off.parameters["deg"]) < OFFSET_MOVE_DEG:
+        return fits
+    bare = real_of(chosen)
+    say(f"  the correction taken with {_names(bare)} ({off.parameters['deg']:.3f} deg) "
+        "freed: each candidate fitted again without it")
+    again = _fit_all(exps, [n for n in names if n not in fx.NUISANCE], bare, say, workers,
+                     floor2)
+
+    def one(c: Candidate) -> Candidate | None:
+        if c.error is not None:
+            return None
+        t0, e0 = time.perf_counter(), runs_here()
+        deg = fit_candidate(exps, "tacho_offset", c.model)
+        start = c.model if deg.error is not None else _with_offset(c.model, deg.parameters["deg"])
+        model = joint_refine(exps, start, check=False, polished=False)
+        err = pooled(exps, "select", model, weighted=True)[0]
+        return Candidate(c.name, model[-1].parameters, model[:-1], select_nrmse=err,
+                         fit_nrmse=_fit_err(exps, model),
+                         seconds=c.seconds + time.perf_counter() - t0,
+                         evals=c.evals + runs_here() - e0, skipped=c.skipped)
+
+    by = {c.name: c for c in fits}
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        for j in pool.map(one, again):
+            if j is None:
+                continue
+            old = by.get(j.name)
+            if old is None or old.error is not None or j.select_nrmse < old.select_nrmse:
+                say(f"  {_names(real_of(j.model))} with the correction freed: select nrmse "
+                    f"{j.select_nrmse:.4f}  {' '.join(_fmt(e.parameters) for e in j.model)}")
+                by[j.name] = j
     return sorted(by.values(), key=lambda c: c.select_nrmse)
 
 

@@ -499,6 +499,55 @@ def test_a_later_rounds_candidate_is_refined_jointly_with_the_effect_taken():
     assert again.fit_nrmse <= joint.fit_nrmse
 
 
+def test_a_later_candidate_is_fitted_again_without_the_first_effects_correction():
+    """A friction increase shifts the whole cycle as a late tachometer does, so the correction
+    refitted with a cam bump alone in the first round takes part of it (0.077 deg on the
+    rates' seed-2 draw of a bump with a friction, 369.3 rpm), and the friction fitted under it
+    stopped at under half its drift and lost to a process load. With the correction freed, the
+    friction is fitted again on the bump alone and refined with the correction: its drift
+    comes within a tenth of the truth's, and it fits the select cycles better. A correction
+    under OFFSET_MOVE_DEG is left as taken."""
+    from ked_twin.analysis.pipeline import START_OFFSET_DEG
+    from ked_twin.analysis.selection import (
+        OFFSET_MOVE_DEG,
+        _offset_freed,
+        _offset_refits,
+        fit_candidate,
+        floor2_of,
+    )
+
+    bump = {"height": 0.0018640809514396135, "center_deg": 297.03067936064576,
+            "width_deg": 11.487485462442766}
+    mf2 = 3.532761230470441
+    rec = simulate(PlantConfig(rpm=369.3034903278358, cycles=10, seed=293582, noise_rel=0.003),
+                   [{"name": "cam_profile_error", "parameters": bump},
+                    {"name": "friction_increase", "parameters": {"Mf2": mf2}}])
+    exps = _experiments(rec)
+    for e in exps:  # as the pipeline leaves an estimate under START_OFFSET_DEG (0.08 here)
+        assert abs(math.degrees(e.ev.offset)) < START_OFFSET_DEG
+        e.ev.set_offset(0.0)
+    floor2 = floor2_of(exps)
+    said: list[str] = []
+    (first,) = _offset_refits(exps, [fit_candidate(exps, "cam_profile_error", ())],
+                              said.append, 2, floor2)
+    chosen = first.model
+    assert chosen[0].name == "tacho_offset", chosen
+    assert abs(chosen[0].parameters["deg"]) >= OFFSET_MOVE_DEG, chosen
+    under = fit_candidate(exps, "friction_increase", chosen)
+    drift = mf2 - nominal().Mf2
+    assert abs(under.parameters["Mf2"] - mf2) > 0.5 * drift, under  # what the old rule kept
+    (freed,) = _offset_freed(exps, [under], ["friction_increase"], chosen, said.append, 2,
+                             floor2)
+    assert freed.name == "friction_increase"
+    assert abs(freed.parameters["Mf2"] - mf2) < 0.1 * drift, freed
+    assert freed.select_nrmse < 0.6 * under.select_nrmse
+    assert [e.name for e in freed.base] == ["tacho_offset", "cam_profile_error"]
+    assert any("correction freed" in s for s in said)
+    small = (Effect("tacho_offset", {"deg": 0.5 * OFFSET_MOVE_DEG}), chosen[1])
+    assert _offset_freed(exps, [under], ["friction_increase"], small, said.append, 2,
+                         floor2) == [under]
+
+
 def test_the_effects_taken_are_moved_onto_the_response_the_machine_is_on():
     """At 396.33 rpm the machine with an unbalance and a meshing error has two steady
     responses, and the plant runs on the one the solves from the nominal branch do not reach:
