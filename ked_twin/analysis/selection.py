@@ -415,6 +415,7 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
     ties: dict[str, list[str]] = {}  # per effect taken: the candidates as good in its round
     floor2_0 = floor2
     floored: set[str] = set()  # the effects whose step sensitivity floor2 holds
+    freed_tried = False  # a round has fitted the candidates with the correction freed
     while len(real_of(chosen)) < MAX_EFFECTS:
         moved = (other_branch(exps, chosen, say, workers)
                  if real_of(chosen) and cur**2 >= STOP * floor2 else None)
@@ -434,20 +435,27 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
             floored = {e.name for e in real_of(chosen)}
             say(f"  floor with {_names(real_of(chosen))}: "
                 f"{math.sqrt(floor2):.4f} (the twin's own step sensitivity with them)")
-        if cur**2 < STOP * floor2:
+        within = cur**2 < STOP * floor2
+        if within:
             why = "" if floor2 == floor2_0 else (
                 f", {math.sqrt(floor2 - floor2_0):.4f} of it the twin's own step sensitivity "
                 f"with {_names(real_of(chosen))}")
             reason = (f"the remaining error ({cur:.4f}) is within the floor "
                       f"({math.sqrt(floor2):.4f}{why}): nothing left to explain")
-            break
+            # a correction taken with the effects can hold what a next one shifts (a friction
+            # under a cam bump): that is looked at once, with the correction freed
+            if freed_tried or _correction(chosen) is None:
+                break
         if took_first and len(real_of(chosen)) == 1:
             partial = partial or cur**2 >= LEFT_OVER * floor2
         took_first = False
         names = [n for n in candidates if n not in {e.name for e in chosen}]
         if not names:
             break
-        if partial and len(real_of(chosen)) == 1:
+        if within:  # only the candidates with the correction freed, judged on what is left
+            pair, unfitted, freed_tried = None, [], True
+            fits = _offset_freed(exps, [], names, chosen, say, workers, floor2)
+        elif partial and len(real_of(chosen)) == 1:
             # the first effect left much: fitted alone it took a wrong size (a play without
             # what rattles it), so its size is scanned under each second, against its rescan
             # alone (at its take); the round's dear full fits wait for that scan, which they
@@ -470,9 +478,13 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
             if chosen:
                 fits = _joint_refits(exps, fits, say, workers)
                 fits = _offset_freed(exps, fits, names, chosen, say, workers, floor2)
+                freed_tried = freed_tried or _correction(chosen) is not None
             if not chosen and "tacho_offset" in candidates:
                 fits = _offset_refits(exps, fits, say, workers, floor2)
                 fits = _offset_undone(exps, fits, names, say, workers, floor2)
+        if within and not any(cur**2 - c.select_nrmse**2 >= _later_share(c, rounds[0])
+                              * cur**2 for c in fits):
+            break  # nothing freed removes its share of what is left: the floor's reason stands
         rounds.append(fits + unfitted)
         excess, best = cur**2 - floor2, fits[0]
         if pair is not None and pair.select_nrmse < best.select_nrmse:
@@ -506,7 +518,10 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
             partial, took_first = first and gain < WELL_SHARE * excess, first
             reason = (f"{_names(real_of(chosen))} remove"
                       f"{'s' if len(real_of(chosen)) == 1 else ''} "
-                      f"{100 * gain / excess:.0f} % of the error above the floor")
+                      f"{100 * gain / excess:.0f} % of the error above the floor"
+                      if not within else
+                      f"{_names(real_of(chosen))} remove {100 * gain / prev**2:.0f} % of what "
+                      "was left within the floor, with the tachometer correction freed")
         elif gain >= PAIR_SHARE * excess and not chosen:  # pairs: for the first step only
             pair = _best_pair(exps, fits, say, workers, floor2)
             gain2 = cur**2 - pair.select_nrmse**2 if pair else 0.0
@@ -825,6 +840,12 @@ def _offset_undone(exps: list[Experiment], fits: list[Candidate], names: list[st
     return sorted(by.values(), key=lambda c: c.select_nrmse)
 
 
+def _correction(effects: Effects) -> Effect | None:
+    """The tachometer correction among effects, where it moves OFFSET_MOVE_DEG or more."""
+    off = next((e for e in effects if e.name == "tacho_offset"), None)
+    return off if off is not None and abs(off.parameters["deg"]) >= OFFSET_MOVE_DEG else None
+
+
 def _offset_freed(exps: list[Experiment], fits: list[Candidate], names: list[str],
                   chosen: Effects, say: Callable[[str], None], workers: int, floor2: float
                   ) -> list[Candidate]:
@@ -835,8 +856,8 @@ def _offset_freed(exps: list[Experiment], fits: list[Candidate], names: list[str
     correction fitted with the first effect alone takes its share: at 369.3 rpm a cam bump
     took 0.07 deg, under which a friction increase of Mf2 3.53 was fitted 1.39, left 0.0147
     and lost to a process load (0.0120); fitted without it, Mf2 3.5 leaves 0.006."""
-    off = next((e for e in chosen if e.name == "tacho_offset"), None)
-    if off is None or abs(off.parameters["deg"]) < OFFSET_MOVE_DEG:
+    off = _correction(chosen)
+    if off is None:
         return fits
     bare = real_of(chosen)
     say(f"  the correction taken with {_names(bare)} ({off.parameters['deg']:.3f} deg) "

@@ -8,7 +8,7 @@ import pytest
 from ked_twin.analysis.pipeline import attach_twins, experiments_of
 from ked_twin.analysis.recording import make_recording
 from ked_twin.analysis.selection import _profile_scan, pooled
-from ked_twin.model.effects import Effect
+from ked_twin.model.effects import Effect, Effects
 from ked_twin.model.machine import nominal
 from ked_twin.plant.plant import PlantConfig, simulate
 
@@ -685,3 +685,56 @@ def test_a_large_residual_that_nothing_explains_is_said_unexplained(monkeypatch,
          "error_before": {"nrmse": cur0, "rms": 1.0}, "error_after": {"nrmse": cur0, "rms": 1.0},
          "reason": got.reason, "unexplained": got.unexplained}
     assert f"\n  {got.unexplained}\n" in summary(r, "residual")
+
+
+@pytest.mark.parametrize("left, taken", [(0.3, True), (0.9, False)])
+def test_a_first_effect_within_the_floor_with_a_correction_is_looked_at_with_it_freed(
+        monkeypatch, left, taken):
+    """A cam bump taken with a correction of 0.09 deg leaves what is within the floor (the
+    rates' seed-3 bump with a friction, 368.6 rpm: 0.0185 against 0.0158), and the selection
+    used to stop there with the friction unnamed. Now the candidates are fitted once more with
+    the correction freed (stubbed here: the fits are not what is checked): a friction that
+    removes its share of what is left is taken (left 0.3 of the NRMSE, 91 % of the mean
+    square), one that does not (0.9) leaves the floor's reason as it was."""
+    from types import SimpleNamespace
+
+    import ked_twin.analysis.selection as sel
+
+    ev = SimpleNamespace(nominal_change=0.002, nominal_periodic=True)
+    exps = [SimpleNamespace(spread=0.005, ev=ev)]
+    floor = math.sqrt(sel.floor2_of(exps))
+    cur0, cur1 = 0.13, 1.1 * floor
+    bump = sel.Candidate("cam_profile_error", {"height": 1.3e-3, "center_deg": 215.6,
+                                               "width_deg": 22.1},
+                         (Effect("tacho_offset", {"deg": 0.09}),),
+                         select_nrmse=cur1, fit_nrmse=cur1)
+    friction = sel.Candidate("friction_increase", {"Mf2": 2.8}, bump.model,
+                             select_nrmse=left * cur1, fit_nrmse=left * cur1)
+    errs = {(): cur0, ("cam_profile_error",): cur1,
+            ("cam_profile_error", "friction_increase"): friction.select_nrmse}
+    monkeypatch.setattr(sel, "pooled", lambda _e, _p, model, weighted=False: (
+        errs[tuple(e.name for e in sel.real_of(model))], 0.0))
+    monkeypatch.setattr(sel, "_fit_all", lambda *_a, **_k: [bump])
+    freed: list[Effects] = []
+
+    def offset_freed(_exps, fits, _names, chosen, *_a):
+        freed.append(chosen)
+        return [friction]
+
+    monkeypatch.setattr(sel, "_offset_freed", offset_freed)
+    for name in ("other_branch",):
+        monkeypatch.setattr(sel, name, lambda *_a, **_k: None)
+    for name in ("joint_refine", "refined"):
+        monkeypatch.setattr(sel, name, lambda _e, effects, *_a, **_k: effects)
+    monkeypatch.setattr(sel, "shake", lambda _e, effects, *_a, **_k: effects)
+    monkeypatch.setattr(sel, "prune", lambda _e, effects, *_a, **_k: effects)
+    monkeypatch.setattr(sel, "_floor_with", lambda _e, _f, floor2_0, _s: floor2_0)
+    monkeypatch.setattr(sel, "uncertainties", lambda _e, effects: [{} for _ in effects])
+    got = sel.select(exps, ("cam_profile_error", "friction_increase"), lambda _s: None,
+                     workers=1)
+    assert [c[0].name for c in freed] == ["tacho_offset"]  # once, on the bump's model
+    names = [e.name for e in sel.real_of(got.effects)]
+    if taken:
+        assert names == ["cam_profile_error", "friction_increase"], got.reason
+    else:
+        assert names == ["cam_profile_error"] and "within the floor" in got.reason, got.reason
