@@ -472,28 +472,23 @@ def test_bad_input_exit_2(tmp_path, case):
     assert not (tmp_path / "r.json").exists()
 
 
-def test_a_narrow_bump_with_more_friction_is_a_bump_and_the_friction_said(tmp_path):
+def test_a_narrow_bump_with_more_friction_is_a_bump_and_the_friction_named(tmp_path):
     """An 11 deg cam bump at 369 rpm under a friction increase (a pair drawn by seed 2): the
     profile's screen at 5 deg steps and one width took it for a dent 7 deg on (height -0.00196,
     error after 0.11), and later rounds tried only the first round's best four, where the
-    friction increase, which does nothing alone, never was. Now the bump is found, and the
-    friction is named, or said to be as good as what is named instead, or what the bump
-    leaves is within the floor (the friction's share is about the floor's size: with 10 cycles
-    of another noise seed the bump alone left 0.019 against 0.0156, and the friction came next,
-    tied with a flywheel 0.3 % lighter), or no second effect removes its share of what is left
-    (since the shooting carries its branch's Jacobian the bump leaves 0.020, and an unbalance,
-    a ripple and the friction each remove about half of that: the friction's Mf2 comes out at
-    1.4 against 3.5, which this recording cannot show)."""
+    friction increase, which does nothing alone, never was. Then the bump was found, and the
+    friction fitted under the tachometer correction refitted with the bump alone (0.086 deg
+    here) stopped at Mf2 1.4 for 3.5 and lost to a small process load: a friction shifts the
+    cycle as the correction does, and the correction had taken its share. With the correction
+    freed (`selection._offset_freed`) the friction is named second, its drift within the
+    rates' bar."""
     bump = Effect("cam_profile_error", {"height": 0.00186, "center_deg": 297.0, "width_deg": 11.5})
     friction = Effect("friction_increase", {"Mf2": 3.53})
     rec = simulate(PlantConfig(rpm=369.3, cycles=8, noise_rel=0.003, seed=369), [bump, friction])
     r = run(tmp_path, rec)
     found = {e["name"]: e for e in r["effects"]}
-    assert r["effects"][0]["name"] == "cam_profile_error", r["effects"]
+    assert [e["name"] for e in r["effects"]] == ["cam_profile_error", "friction_increase"], \
+        (r["effects"], r["reason"])
     assert not parameters_off(bump, found["cam_profile_error"]), found["cam_profile_error"]
-    said = {n for e in r["effects"] for n in [e["name"], *e["ambiguous_with"]]}
-    # or no second effect removes its share of what the bump leaves: the unbalance, the ripple
-    # and the friction each take about half of it, and none can be told from the others
-    assert "friction_increase" in said or "within the floor" in r["reason"] \
-        or "of what is left" in r["reason"], (r["effects"], r["reason"])
+    assert not parameters_off(friction, found["friction_increase"]), found["friction_increase"]
     assert r["error_after"]["nrmse"] < 0.02, r["error_after"]
