@@ -854,8 +854,9 @@ def _offset_freed(exps: list[Experiment], fits: list[Candidate], names: list[str
     correction and every continuous parameter refined jointly, the better fit of each kept.
     An effect that shifts the whole cycle (a friction, a load) looks like a late pulse, and the
     correction fitted with the first effect alone takes its share: at 369.3 rpm a cam bump
-    took 0.07 deg, under which a friction increase of Mf2 3.53 was fitted 1.39, left 0.0147
-    and lost to a process load (0.0120); fitted without it, Mf2 3.5 leaves 0.006."""
+    took 0.077 deg, under which a friction increase of Mf2 3.53 was fitted 1.39, left 0.0147
+    and lost to a process load (0.0120); without it, the true friction leaves 0.005. Kept, as
+    in _joint_refits, where the fit cycles agree."""
     off = _correction(chosen)
     if off is None:
         return fits
@@ -884,7 +885,7 @@ def _offset_freed(exps: list[Experiment], fits: list[Candidate], names: list[str
             if j is None:
                 continue
             old = by.get(j.name)
-            if old is None or old.error is not None or j.select_nrmse < old.select_nrmse:
+            if old is None or old.error is not None or j.fit_nrmse < old.fit_nrmse:
                 say(f"  {_names(real_of(j.model))} with the correction freed: select nrmse "
                     f"{j.select_nrmse:.4f}  {' '.join(_fmt(e.parameters) for e in j.model)}")
                 by[j.name] = j

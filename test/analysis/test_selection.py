@@ -687,15 +687,16 @@ def test_a_large_residual_that_nothing_explains_is_said_unexplained(monkeypatch,
     assert f"\n  {got.unexplained}\n" in summary(r, "residual")
 
 
-@pytest.mark.parametrize("left, taken", [(0.3, True), (0.9, False)])
+@pytest.mark.parametrize("left, taken", [(0.3, True), (0.63, False)])
 def test_a_first_effect_within_the_floor_with_a_correction_is_looked_at_with_it_freed(
         monkeypatch, left, taken):
     """A cam bump taken with a correction of 0.09 deg leaves what is within the floor (the
     rates' seed-3 bump with a friction, 368.6 rpm: 0.0185 against 0.0158), and the selection
     used to stop there with the friction unnamed. Now the candidates are fitted once more with
-    the correction freed (stubbed here: the fits are not what is checked): a friction that
-    removes its share of what is left is taken (left 0.3 of the NRMSE, 91 % of the mean
-    square), one that does not (0.9) leaves the floor's reason as it was."""
+    the correction freed, once (stubbed here: the fits are not what is checked): a friction
+    that removes its share of what is left is taken (left 0.3 of the NRMSE, 91 % of the mean
+    square), one that does not leaves the floor's reason as it was (0.63: 60 %, enough for a
+    candidate of the first round's best four, not for one that did nothing alone)."""
     from types import SimpleNamespace
 
     import ked_twin.analysis.selection as sel
@@ -730,9 +731,9 @@ def test_a_first_effect_within_the_floor_with_a_correction_is_looked_at_with_it_
     monkeypatch.setattr(sel, "prune", lambda _e, effects, *_a, **_k: effects)
     monkeypatch.setattr(sel, "_floor_with", lambda _e, _f, floor2_0, _s: floor2_0)
     monkeypatch.setattr(sel, "uncertainties", lambda _e, effects: [{} for _ in effects])
-    got = sel.select(exps, ("cam_profile_error", "friction_increase"), lambda _s: None,
-                     workers=1)
-    assert [c[0].name for c in freed] == ["tacho_offset"]  # once, on the bump's model
+    got = sel.select(exps, ("cam_profile_error", "friction_increase", "rocker_unbalance"),
+                     lambda _s: None, workers=1)
+    assert [[e.name for e in c] for c in freed] == [["tacho_offset", "cam_profile_error"]]
     names = [e.name for e in sel.real_of(got.effects)]
     if taken:
         assert names == ["cam_profile_error", "friction_increase"], got.reason
