@@ -373,10 +373,7 @@ def _joint_refits(exps: list[Experiment], fits: list[Candidate], say: Callable[[
         err = _fit_err(exps, model)
         if err >= c.fit_nrmse:
             return c
-        j = Candidate(c.name, model[-1].parameters, model[:-1], fit_nrmse=err,
-                      select_nrmse=pooled(exps, "select", model, weighted=True)[0],
-                      seconds=c.seconds + time.perf_counter() - t0,
-                      evals=c.evals + runs_here() - e0, skipped=c.skipped)
+        j = _refit_of(exps, c, model, t0, e0, err)
         say(f"  {_names(real_of(j.model))} refined jointly: select nrmse {j.select_nrmse:.4f}"
             f"  {' '.join(_fmt(e.parameters) for e in real_of(j.model))}")
         return j
@@ -384,6 +381,17 @@ def _joint_refits(exps: list[Experiment], fits: list[Candidate], say: Callable[[
     with ThreadPoolExecutor(max_workers=workers) as pool:
         joint = {id(c): j for c, j in zip(top, pool.map(one, top), strict=True)}
     return sorted((joint.get(id(c), c) for c in fits), key=lambda c: c.select_nrmse)
+
+
+def _refit_of(exps: list[Experiment], c: Candidate, model: Effects, t0: float, e0: int,
+              fit_err: float | None = None) -> Candidate:
+    """Candidate c refitted as `model` (its own effect last, what is under it before), with
+    its errors, and the seconds and model runs since (t0, e0) added to c's."""
+    return Candidate(c.name, model[-1].parameters, model[:-1],
+                     fit_nrmse=_fit_err(exps, model) if fit_err is None else fit_err,
+                     select_nrmse=pooled(exps, "select", model, weighted=True)[0],
+                     seconds=c.seconds + time.perf_counter() - t0,
+                     evals=c.evals + runs_here() - e0, skipped=c.skipped)
 
 
 def _after(first: Candidate, full: Candidate) -> Candidate:
@@ -872,12 +880,8 @@ def _offset_freed(exps: list[Experiment], fits: list[Candidate], names: list[str
         t0, e0 = time.perf_counter(), runs_here()
         deg = fit_candidate(exps, "tacho_offset", c.model)
         start = c.model if deg.error is not None else _with_offset(c.model, deg.parameters["deg"])
-        model = joint_refine(exps, start, check=False, polished=False)
-        err = pooled(exps, "select", model, weighted=True)[0]
-        return Candidate(c.name, model[-1].parameters, model[:-1], select_nrmse=err,
-                         fit_nrmse=_fit_err(exps, model),
-                         seconds=c.seconds + time.perf_counter() - t0,
-                         evals=c.evals + runs_here() - e0, skipped=c.skipped)
+        return _refit_of(exps, c, joint_refine(exps, start, check=False, polished=False),
+                         t0, e0)
 
     by = {c.name: c for c in fits}
     with ThreadPoolExecutor(max_workers=workers) as pool:

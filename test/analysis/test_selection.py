@@ -723,8 +723,7 @@ def test_a_first_effect_within_the_floor_with_a_correction_is_looked_at_with_it_
         return [friction]
 
     monkeypatch.setattr(sel, "_offset_freed", offset_freed)
-    for name in ("other_branch",):
-        monkeypatch.setattr(sel, name, lambda *_a, **_k: None)
+    monkeypatch.setattr(sel, "other_branch", lambda *_a, **_k: None)
     for name in ("joint_refine", "refined"):
         monkeypatch.setattr(sel, name, lambda _e, effects, *_a, **_k: effects)
     monkeypatch.setattr(sel, "shake", lambda _e, effects, *_a, **_k: effects)
