@@ -36,7 +36,7 @@ from ..model.branches import SAME_BRANCH, Branch, flank_branches
 from ..model.effects import Effect, Effects
 from ..model.integrate import C, cycle_change
 from ..model.machine import Machine
-from .evaluation import Evaluator, Stack, View, runs_here
+from .evaluation import Evaluator, Stack, View, lowpass, runs_here
 from .fitters import (
     FITTERS,
     OFFSET_KEY,
@@ -366,7 +366,7 @@ def _joint_refits(exps: list[Experiment], fits: list[Candidate], say: Callable[[
     top = [c for c in fits if c.error is None and c.name not in fx.NUISANCE][:JOINT_TOP]
 
     def one(c: Candidate) -> Candidate:
-        t0, e0 = time.perf_counter(), runs_here()
+        t0, e0 = time.perf_counter(), sum(e.ev.evals for e in exps)
         nuis = tuple(e for e in c.base if e.name in fx.NUISANCE)
         model = (*nuis, *joint_refine(exps, real_of(c.model), nuis, check=False,
                                       polished=False))
@@ -477,6 +477,9 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
             # large where impacts are marginal
             pair = _scan_pairs(exps, _pairable(rnd.cheap_in_full()), say, workers, floor2_0,
                                full=rnd.pairable, more=rnd.more_pairable)
+            if pair is None or pair.fit_nrmse**2 >= STOP * floor2_0:
+                pair = _better_pair(pair, _impact_pair(exps, rounds[0], say, workers,
+                                                       real_of(chosen)[0].name))
             rnd.complete(pair.select_nrmse if pair is not None else math.inf)
             fits = rnd.said(say)
             unfitted = rnd.unfitted()
@@ -530,8 +533,14 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
                       if not within else
                       f"{_names(real_of(chosen))} remove {100 * gain / prev**2:.0f} % of what "
                       "was left within the floor, with the tachometer correction freed")
-        elif gain >= PAIR_SHARE * excess and not chosen:  # pairs: for the first step only
-            pair = _best_pair(exps, fits, say, workers, floor2)
+        elif not chosen and (gain >= PAIR_SHARE * excess
+                             or (cur**2 >= LEFT_OVER * floor2 and _impact_ready(fits))):
+            # pairs: for the first step only (a play with what rattles it need not show alone)
+            pair = _best_pair(exps, fits, say, workers, floor2) \
+                if gain >= PAIR_SHARE * excess else None
+            if cur**2 >= LEFT_OVER * floor2 and (
+                    pair is None or pair.fit_nrmse**2 >= STOP * floor2):
+                pair = _better_pair(pair, _impact_pair(exps, fits, say, workers))
             gain2 = cur**2 - pair.select_nrmse**2 if pair else 0.0
             if pair is None or gain2 < ADD_SHARE * excess:
                 reason = (f"no effect or pair removes half of the error above the floor (best "
@@ -877,7 +886,7 @@ def _offset_freed(exps: list[Experiment], fits: list[Candidate], names: list[str
     def one(c: Candidate) -> Candidate | None:
         if c.error is not None:
             return None
-        t0, e0 = time.perf_counter(), runs_here()
+        t0, e0 = time.perf_counter(), sum(e.ev.evals for e in exps)
         deg = fit_candidate(exps, "tacho_offset", c.model)
         start = c.model if deg.error is not None else _with_offset(c.model, deg.parameters["deg"])
         return _refit_of(exps, c, joint_refine(exps, start, check=False, polished=False),
@@ -942,6 +951,115 @@ def _best_pair(exps, fits: list[Candidate], say, workers, floor2: float) -> Cand
         rnd.complete(pair.select_nrmse if pair is not None else math.inf)
         rnd.said(say)
     return pair
+
+
+# a play and what rattles it, fitted in widening bands (continuation in bandwidth): each impact
+# rings the rocker's modes, so in full the cost has holes a few percent wide, which neither
+# effect fitted alone nor a scan of one under the other's refit finds (252.7 rpm, a play of
+# 1.58 mrad with a 1.73 N m unbalance: 0.008 NRMSE at the truth, 0.14 with 7 % less torque, the
+# lone fits 0.96 mrad and 0.52 N m), while below the ringing it is a smooth bowl
+IMPACT_PAIRS = (("cam_backlash", "rocker_unbalance"),)
+BANDS_HZ = (40.0, 80.0, 160.0, None)  # each stage's band: the harmonics up to it (None: all)
+IMPACT_SIZES = (0.12, 0.22, 0.4, 0.67)  # the play's starts, shares of its upper bound
+IMPACT_PHASES = 4  # the partner's phase starts around the turn
+IMPACT_TOP = 3     # the best starts in the lowest band carried up the bands
+
+
+def _impact_ready(fits: list[Candidate]) -> bool:
+    """Whether both effects of an impact pair were fitted alone in this round."""
+    ok = {c.name for c in fits if c.error is None}
+    return any(a in ok and b in ok for a, b in IMPACT_PAIRS)
+
+
+def _better_pair(a: Candidate | None, b: Candidate | None) -> Candidate | None:
+    """The pair with the lower select error (either may be missing)."""
+    if a is None or b is None:
+        return a or b
+    return b if b.select_nrmse < a.select_nrmse else a
+
+
+def _banded(exps: list[Experiment], effects: Effects, hz: float | None,
+            wide: bool = False) -> tuple[Effects, float]:
+    """effects refined jointly on the fit cycles low-passed to hz (each experiment's harmonics
+    up to it; None: the full band), and their cost there (sum of squares, scaled as
+    joint_refine's). wide: phases searched around the whole turn."""
+    x0, lo, hi = _pack(effects)
+    if wide:
+        k = 0
+        for e in effects:
+            for name in _free(e):
+                if _spec(e.name, name).angle:
+                    lo[k], hi[k] = x0[k] - math.pi, x0[k] + math.pi
+                k += 1
+
+    def keep(e: Experiment) -> int | None:
+        return None if hz is None else max(3, round(hz * 60.0 / e.rpm))
+
+    target = np.concatenate([lowpass(e.fit_mean, keep(e)) / e.scale for e in exps])
+
+    def resid(x):
+        mdl = _unpack(effects, x)
+        pred = np.concatenate([lowpass(e.ev.predict(mdl), keep(e)) / e.scale for e in exps])
+        return (pred - target) / math.sqrt(target.size)
+
+    x = normalized_lsq(resid, x0, lo, hi, max_nfev=10 * len(x0))
+    return _unpack(effects, x), float(np.sum(resid(x) ** 2))
+
+
+def _wrapped(effects: Effects) -> Effects:
+    """effects with their angles brought back into their declared range (a turn)."""
+    out = []
+    for e in effects:
+        p = dict(e.parameters)
+        for k in _free(e):
+            spec = _spec(e.name, k)
+            if spec.angle:
+                p[k] = spec.lo + (p[k] - spec.lo) % (spec.hi - spec.lo)
+        out.append(Effect(e.name, p))
+    return tuple(out)
+
+
+def _impact_pair(exps: list[Experiment], fits: list[Candidate], say, workers: int,
+                 only: str | None = None) -> Candidate | None:
+    """An impact pair (IMPACT_PAIRS) fitted by continuation in bandwidth: from a grid of starts
+    (the play's size across its range, the partner's phase around the turn, its size as
+    fitted alone) in the lowest band, the best IMPACT_TOP carried up band by band to the full
+    one; the best there, or None where the pair's effects were not both fitted alone (only:
+    a pair holding this effect)."""
+    lone = {c.name: c for c in fits if c.error is None}
+    best: Candidate | None = None
+    for impact, partner in IMPACT_PAIRS:
+        if impact not in lone or partner not in lone or only not in (None, impact, partner):
+            continue
+        t0, e0 = time.perf_counter(), sum(e.ev.evals for e in exps)
+        (size,) = _free(lone[impact].effect)
+        top = fx.bounds(impact)[size][1]
+        p0 = dict(lone[partner].parameters)
+        p0["torque"] = float(np.clip(p0["torque"], 0.5, 2.5))
+        starts = [(Effect(impact, {size: f * top}),
+                   Effect(partner, {**p0, "phase": 2.0 * math.pi * j / IMPACT_PHASES}))
+                  for f in IMPACT_SIZES for j in range(IMPACT_PHASES)]
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            low = list(pool.map(lambda m: _banded(exps, m, BANDS_HZ[0], wide=True), starts))
+        low.sort(key=lambda r: r[1])
+
+        def climb(mdl: Effects) -> Effects:
+            for hz in BANDS_HZ[1:]:
+                mdl = _banded(exps, mdl, hz)[0]
+            return mdl
+
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            ends = list(pool.map(climb, [m for m, _ in low[:IMPACT_TOP]]))
+        model = _wrapped(min(ends, key=lambda m: _fit_err(exps, m)))
+        err = pooled(exps, "select", model, weighted=True)[0]
+        say(f"  {_names(model)} fitted in widening bands ({len(starts)} starts, "
+            f"{time.perf_counter() - t0:.1f} s, {sum(e.ev.evals for e in exps) - e0} model "
+            "runs): "
+            f"select nrmse {err:.4f}  {' '.join(_fmt(e.parameters) for e in model)}")
+        cand = Candidate(model[-1].name, model[-1].parameters, model[:-1], select_nrmse=err,
+                         fit_nrmse=_fit_err(exps, model))
+        best = _better_pair(best, cand)
+    return best
 
 
 UNFITTED_WHY = "a pair with a cheaper second reached the floor"
