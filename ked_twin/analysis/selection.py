@@ -1036,7 +1036,9 @@ def _impact_pair(exps: list[Experiment], fits: list[Candidate], say, workers: in
         top = fx.bounds(impact)[size][1]
         p0 = dict(lone[partner].parameters)
         p0["torque"] = float(np.clip(p0["torque"], 0.5, 2.5))
-        starts = [(Effect(impact, {size: f * top}),
+        # the tachometer's correction free too: the bands below the ringing see it as the
+        # play's timing (a 0.8 deg one left every start of that draw at the lone sizes)
+        starts = [(Effect("tacho_offset", {"deg": 0.0}), Effect(impact, {size: f * top}),
                    Effect(partner, {**p0, "phase": 2.0 * math.pi * j / IMPACT_PHASES}))
                   for f in IMPACT_SIZES for j in range(IMPACT_PHASES)]
         with ThreadPoolExecutor(max_workers=workers) as pool:
@@ -1051,6 +1053,8 @@ def _impact_pair(exps: list[Experiment], fits: list[Candidate], say, workers: in
         with ThreadPoolExecutor(max_workers=workers) as pool:
             ends = list(pool.map(climb, [m for m, _ in low[:IMPACT_TOP]]))
         model = _wrapped(min(ends, key=lambda m: _fit_err(exps, m)))
+        if abs(model[0].parameters["deg"]) < OFFSET_MOVE_DEG:  # no correction to speak of
+            model = model[1:]
         err = pooled(exps, "select", model, weighted=True)[0]
         say(f"  {_names(model)} fitted in widening bands ({len(starts)} starts, "
             f"{time.perf_counter() - t0:.1f} s, {sum(e.ev.evals for e in exps) - e0} model "

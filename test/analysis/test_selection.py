@@ -650,11 +650,11 @@ def test_a_first_effect_that_leaves_much_above_its_floor_is_tried_with_every_sec
 @pytest.mark.parametrize("cur0, said", [(0.495, True), (0.05, False)])
 def test_a_large_residual_that_nothing_explains_is_said_unexplained(monkeypatch, cur0, said):
     """Where no candidate removes a fifth of what the nominal twin leaves, nothing is named;
-    where that is LEFT_OVER x the floor's mean square or more (0.495 NRMSE, about 30x the floor: a
-    play rattled by a large unbalance, 252.7 rpm, whose truth is a hole no search of sizes
-    finds), the selection says so, and the summary prints it: not a silent none. Near the
-    floor (0.05, 3x) it says nothing. The fits and errors are stubbed: what is checked is the
-    statement."""
+    where that is LEFT_OVER x the floor's mean square or more (0.495 NRMSE, about 30x the floor:
+    what a play rattled by a large unbalance left at 252.7 rpm before the pair was fitted in
+    widening bands), the selection says so, and the summary prints it: not a silent none. Near
+    the floor (0.05, 3x) it says nothing. The fits and errors are stubbed: what is checked is
+    the statement."""
     from types import SimpleNamespace
 
     import ked_twin.analysis.selection as sel
@@ -738,3 +738,100 @@ def test_a_first_effect_within_the_floor_with_a_correction_is_looked_at_with_it_
         assert names == ["cam_profile_error", "friction_increase"], got.reason
     else:
         assert names == ["cam_profile_error"] and "within the floor" in got.reason, got.reason
+
+
+def test_a_play_rattled_by_a_large_unbalance_is_fitted_in_widening_bands():
+    """The rates' seed-5 draw of a play with an unbalance (252.7 rpm, 1.58 mrad, 1.73 N m): its
+    cost in full has a hole a few percent wide at the truth, so neither effect fitted alone
+    removes a fifth of the error (the selection used to name nothing), and a search from their
+    lone sizes does not reach it. Fitted in widening bands from a grid of starts, the pair
+    lands in it: both sizes within 3 %, the phase within 0.05 rad, the select cycles at the
+    floor, with the tachometer's correction fitted too. A pair asked for another effect is not
+    fitted."""
+    from ked_twin.analysis.selection import _impact_pair, fit_candidate, floor2_of
+
+    play = Effect("cam_backlash", {"g3": 0.0015820414676466037})
+    unb = Effect("rocker_unbalance", {"torque": 1.7253650344071088,
+                                      "phase": 0.12685742860714297})
+    rec = simulate(PlantConfig(rpm=252.7413866737858, cycles=10, seed=144091, noise_rel=0.003),
+                   [play.to_dict(), unb.to_dict()])
+    exps = _experiments(rec)
+    cur = pooled(exps, "select", (), weighted=True)[0]
+    lone = [fit_candidate(exps, n, ()) for n in ("cam_backlash", "rocker_unbalance")]
+    for c in lone:
+        assert cur**2 - c.select_nrmse**2 < 0.2 * cur**2, c  # alone: not a fifth removed
+    said: list[str] = []
+    got = _impact_pair(exps, lone, said.append, 2)
+    assert got is not None and [e.name for e in got.model] == ["tacho_offset", "cam_backlash",
+                                                               "rocker_unbalance"]
+    off, g, u = got.model
+    # the pulse is at alpha2 = 0 in the plant: the correction undoes the estimate left in the
+    # twin (-0.8 deg, which the pipeline would have dropped as under START_OFFSET_DEG)
+    assert abs(off.parameters["deg"] + math.degrees(exps[0].ev.offset)) < 0.1, got.model
+    assert abs(g.parameters["g3"] / play.parameters["g3"] - 1.0) < 0.03, got.model
+    assert abs(u.parameters["torque"] / unb.parameters["torque"] - 1.0) < 0.03, got.model
+    assert 0.0 <= u.parameters["phase"] < 2.0 * math.pi
+    assert abs((u.parameters["phase"] - unb.parameters["phase"] + math.pi) % (2.0 * math.pi)
+               - math.pi) < 0.05, got.model
+    assert got.select_nrmse**2 < 1.5 * floor2_of(exps), got
+    assert any("widening bands" in s for s in said)
+    assert _impact_pair(exps, lone, said.append, 2, only="belt_meshing") is None
+
+
+@pytest.mark.parametrize("cur0, tried", [(0.495, True), (0.05, False)])
+def test_an_impact_pair_is_fitted_in_bands_only_where_much_is_left(monkeypatch, cur0, tried):
+    """Where no single effect removes a fifth of what the nominal twin leaves and that is
+    LEFT_OVER x the floor's mean square or more, the play and the unbalance fitted alone are
+    fitted together in widening bands, and the pair is taken where it removes half of the
+    error above the floor; near the floor nothing is tried. Fits and errors are stubbed."""
+    from types import SimpleNamespace
+
+    import ked_twin.analysis.selection as sel
+
+    ev = SimpleNamespace(nominal_change=0.002, nominal_periodic=True)
+    exps = [SimpleNamespace(spread=0.005, ev=ev)]
+    lone = [sel.Candidate("cam_backlash", {"g3": 1e-3}, (), select_nrmse=0.98 * cur0,
+                          fit_nrmse=0.98 * cur0),
+            sel.Candidate("rocker_unbalance", {"torque": 0.5, "phase": 0.5}, (),
+                          select_nrmse=0.99 * cur0, fit_nrmse=0.99 * cur0)]
+    pair = sel.Candidate("rocker_unbalance", {"torque": 1.7, "phase": 0.1},
+                         (Effect("cam_backlash", {"g3": 1.6e-3}),), select_nrmse=0.008,
+                         fit_nrmse=0.008)
+    calls = []
+
+    def banded(_e, fits, _say, _w, only=None):
+        calls.append([c.name for c in fits])
+        return pair
+
+    class TakenError(Exception):
+        pass
+
+    def stop(*_a, **_k):  # what follows a pair taken (its floor) is not what is checked
+        raise TakenError
+
+    monkeypatch.setattr(sel, "pooled", lambda _e, _p, model, weighted=False: (
+        pair.select_nrmse if model == pair.model else cur0, 0.0))
+    monkeypatch.setattr(sel, "_fit_all", lambda *_a: list(lone))
+    monkeypatch.setattr(sel, "_impact_pair", banded)
+    monkeypatch.setattr(sel, "other_branch", lambda *_a, **_k: None)
+    monkeypatch.setattr(sel, "_floor_with", stop)
+    if not tried:
+        got = sel.select(exps, ("cam_backlash", "rocker_unbalance"), lambda _s: None,
+                         workers=1)
+        assert got.effects == () and "removes only" in got.reason and calls == []
+        return
+    with pytest.raises(TakenError):
+        sel.select(exps, ("cam_backlash", "rocker_unbalance"), lambda _s: None, workers=1)
+    assert calls == [["cam_backlash", "rocker_unbalance"]]
+
+
+def test_wrapped_brings_angles_back_into_their_turn():
+    from ked_twin.analysis.selection import _wrapped
+
+    got = _wrapped((Effect("rocker_unbalance", {"torque": 1.0, "phase": 6.411}),
+                    Effect("process_load", {"torque": 1.0, "from_deg": -10.0,
+                                            "to_deg": 370.0})))
+    assert got[0].parameters["phase"] == pytest.approx(6.411 - 2.0 * math.pi)
+    assert got[0].parameters["torque"] == 1.0
+    assert got[1].parameters["from_deg"] == pytest.approx(350.0)
+    assert got[1].parameters["to_deg"] == pytest.approx(10.0)
