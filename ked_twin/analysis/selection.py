@@ -10,12 +10,14 @@ single effect does but one removes a fifth, pairs of effects are tried (a worn m
 has one fault), and so they are where the first removes half but not nine tenths, or leaves
 25 times the floor's mean square with its own step sensitivity (a play fitted without the
 unbalance that rattles it takes a wrong size, and what it rattles against does not help
-alone). At most three; then every parameter is refined jointly. Where the machine does
-not repeat its cycle at the recorded speed, no effect is blamed for the spread. Once effects
-are taken, the floor for the next grows by what they add to the twin's own step sensitivity
-(its answer at twice the integration steps): a play's impacts make the twin's cycle a few
-percent uncertain against any other machine, and a next effect must not be fitted to that
-(a pair's own fit, and the shake, are judged without it: at a pair's rim it is large).
+alone). Where the nominal twin leaves 25 times the floor's mean square, a play and an
+unbalance are also fitted together in widening bands (_impact_pair): their cost is smooth
+only below the ringing. At most three; then every parameter is refined jointly. Where the
+machine does not repeat its cycle at the recorded speed, no effect is blamed for the spread.
+Once effects are taken, the floor for the next grows by what they add to the twin's own step
+sensitivity (its answer at twice the integration steps): a play's impacts make the twin's
+cycle a few percent uncertain against any other machine, and a next effect must not be fitted
+to that (a pair's own fit, and the shake, are judged without it: at a pair's rim it is large).
 """
 
 from __future__ import annotations
@@ -366,7 +368,7 @@ def _joint_refits(exps: list[Experiment], fits: list[Candidate], say: Callable[[
     top = [c for c in fits if c.error is None and c.name not in fx.NUISANCE][:JOINT_TOP]
 
     def one(c: Candidate) -> Candidate:
-        t0, e0 = time.perf_counter(), sum(e.ev.evals for e in exps)
+        t0, e0 = time.perf_counter(), runs_here()
         nuis = tuple(e for e in c.base if e.name in fx.NUISANCE)
         model = (*nuis, *joint_refine(exps, real_of(c.model), nuis, check=False,
                                       polished=False))
@@ -602,9 +604,10 @@ def _unexplained(exps: list[Experiment], effects: Effects, floor2: float) -> str
     square or more (floor2: with their own step sensitivity, where any are taken), a sentence
     that says so: there is more in the recording than they explain.
     Not a silent none: at 252.7 rpm a play of 1.58 mrad rattled by an unbalance of 1.73 N m
-    leaves the nominal twin 0.495 NRMSE, 32x the floor; each alone explains nothing (the play
-    at its true size 0.481, the unbalance 0.503) and the truth is a hole of 0.009 whose walls
-    rise to 0.15-0.4 at a tenth off in any parameter, which no search of sizes finds."""
+    left the nominal twin 0.495 NRMSE, 32x the floor, until the pair was fitted in widening
+    bands (_impact_pair): each alone explains nothing (the play at its true size 0.481, the
+    unbalance 0.503) and the truth is a hole of 0.008 whose walls rise to 0.15-0.4 at a tenth
+    off in any parameter, which no search of sizes found."""
     left = pooled(exps, "select", effects, weighted=True)[0]
     if left**2 < LEFT_OVER * floor2:
         return ""
@@ -886,7 +889,7 @@ def _offset_freed(exps: list[Experiment], fits: list[Candidate], names: list[str
     def one(c: Candidate) -> Candidate | None:
         if c.error is not None:
             return None
-        t0, e0 = time.perf_counter(), sum(e.ev.evals for e in exps)
+        t0, e0 = time.perf_counter(), runs_here()
         deg = fit_candidate(exps, "tacho_offset", c.model)
         start = c.model if deg.error is not None else _with_offset(c.model, deg.parameters["deg"])
         return _refit_of(exps, c, joint_refine(exps, start, check=False, polished=False),
@@ -957,9 +960,10 @@ def _best_pair(exps, fits: list[Candidate], say, workers, floor2: float) -> Cand
 # rings the rocker's modes, so in full the cost has holes a few percent wide, which neither
 # effect fitted alone nor a scan of one under the other's refit finds (252.7 rpm, a play of
 # 1.58 mrad with a 1.73 N m unbalance: 0.008 NRMSE at the truth, 0.14 with 7 % less torque, the
-# lone fits 0.96 mrad and 0.52 N m), while below the ringing it is a smooth bowl
+# lone fits 0.96 mrad and 0.52 N m), while below the ringing it is a smooth bowl. The partner
+# is a torque with a phase (its "torque" and "phase" parameters)
 IMPACT_PAIRS = (("cam_backlash", "rocker_unbalance"),)
-BANDS_HZ = (40.0, 80.0, 160.0, None)  # each stage's band: the harmonics up to it (None: all)
+BANDS_HZ = (40.0, 80.0, 160.0, None)  # each stage's band: the harmonics below it (None: all)
 IMPACT_SIZES = (0.12, 0.22, 0.4, 0.67)  # the play's starts, shares of its upper bound
 IMPACT_PHASES = 4  # the partner's phase starts around the turn
 IMPACT_TOP = 3     # the best starts in the lowest band carried up the bands
@@ -981,15 +985,17 @@ def _better_pair(a: Candidate | None, b: Candidate | None) -> Candidate | None:
 def _banded(exps: list[Experiment], effects: Effects, hz: float | None,
             wide: bool = False) -> tuple[Effects, float]:
     """effects refined jointly on the fit cycles low-passed to hz (each experiment's harmonics
-    up to it; None: the full band), and their cost there (sum of squares, scaled as
-    joint_refine's). wide: phases searched around the whole turn."""
+    below it; None: the full band), and their cost there (sum of squares, scaled as
+    joint_refine's). wide: angles searched half a turn either way."""
     x0, lo, hi = _pack(effects)
     if wide:
         k = 0
         for e in effects:
             for name in _free(e):
-                if _spec(e.name, name).angle:
-                    lo[k], hi[k] = x0[k] - math.pi, x0[k] + math.pi
+                spec = _spec(e.name, name)
+                if spec.angle:
+                    half = 0.5 * (spec.hi - spec.lo)
+                    lo[k], hi[k] = x0[k] - half, x0[k] + half
                 k += 1
 
     def keep(e: Experiment) -> int | None:
@@ -1007,13 +1013,15 @@ def _banded(exps: list[Experiment], effects: Effects, hz: float | None,
 
 
 def _wrapped(effects: Effects) -> Effects:
-    """effects with their angles brought back into their declared range (a turn)."""
+    """effects with their phases (angles in rad) brought back into their declared turn; angles
+    in degrees are left as they are (a window's edges hold its span: 350-370 deg is no
+    20-degree window round 0)."""
     out = []
     for e in effects:
         p = dict(e.parameters)
         for k in _free(e):
             spec = _spec(e.name, k)
-            if spec.angle:
+            if spec.angle and spec.unit == "rad":
                 p[k] = spec.lo + (p[k] - spec.lo) % (spec.hi - spec.lo)
         out.append(Effect(e.name, p))
     return tuple(out)
@@ -1022,10 +1030,10 @@ def _wrapped(effects: Effects) -> Effects:
 def _impact_pair(exps: list[Experiment], fits: list[Candidate], say, workers: int,
                  only: str | None = None) -> Candidate | None:
     """An impact pair (IMPACT_PAIRS) fitted by continuation in bandwidth: from a grid of starts
-    (the play's size across its range, the partner's phase around the turn, its size as
-    fitted alone) in the lowest band, the best IMPACT_TOP carried up band by band to the full
-    one; the best there, or None where the pair's effects were not both fitted alone (only:
-    a pair holding this effect)."""
+    (the play's size across its range, the partner's phase around the turn, its torque as
+    fitted alone, within 0.5-2.5 N m) in the lowest band, the best IMPACT_TOP carried up band
+    by band to the full one; the best there, or None where the pair's effects were not both
+    fitted alone (only: a pair holding this effect)."""
     lone = {c.name: c for c in fits if c.error is None}
     best: Candidate | None = None
     for impact, partner in IMPACT_PAIRS:

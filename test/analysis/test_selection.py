@@ -825,13 +825,13 @@ def test_an_impact_pair_is_fitted_in_bands_only_where_much_is_left(monkeypatch, 
     assert calls == [["cam_backlash", "rocker_unbalance"]]
 
 
-def test_wrapped_brings_angles_back_into_their_turn():
+def test_wrapped_brings_phases_back_into_their_turn_and_leaves_a_window_its_span():
     from ked_twin.analysis.selection import _wrapped
 
+    load = Effect("process_load", {"torque": 1.0, "from_deg": -10.0, "to_deg": 370.0})
     got = _wrapped((Effect("rocker_unbalance", {"torque": 1.0, "phase": 6.411}),
-                    Effect("process_load", {"torque": 1.0, "from_deg": -10.0,
-                                            "to_deg": 370.0})))
+                    Effect("rocker_unbalance", {"torque": 1.0, "phase": -0.5}), load))
     assert got[0].parameters["phase"] == pytest.approx(6.411 - 2.0 * math.pi)
     assert got[0].parameters["torque"] == 1.0
-    assert got[1].parameters["from_deg"] == pytest.approx(350.0)
-    assert got[1].parameters["to_deg"] == pytest.approx(10.0)
+    assert got[1].parameters["phase"] == pytest.approx(2.0 * math.pi - 0.5)
+    assert got[2] == load  # the whole turn stays the whole turn
