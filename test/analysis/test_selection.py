@@ -835,3 +835,83 @@ def test_wrapped_brings_phases_back_into_their_turn_and_leaves_a_window_its_span
     assert got[0].parameters["torque"] == 1.0
     assert got[1].parameters["phase"] == pytest.approx(2.0 * math.pi - 0.5)
     assert got[2] == load  # the whole turn stays the whole turn
+
+
+@pytest.mark.parametrize("scanned_left, banded_called", [(0.3, True), (0.01, False)])
+def test_a_lone_plays_pair_scan_short_of_the_floor_is_tried_in_bands(monkeypatch, scanned_left,
+                                                                     banded_called):
+    """After a lone play that leaves much (the partial path), its pair scan stopping above the
+    stop (0.3 NRMSE left) has the play and the first round's unbalance fitted in widening
+    bands as well, and the better pair is the one taken; a scan that reaches the floor (0.01)
+    is taken as it is, with no banded fit. Fits, errors and floors are stubbed."""
+    from types import SimpleNamespace
+
+    import ked_twin.analysis.selection as sel
+
+    class TakenError(Exception):
+        pass
+
+    ev = SimpleNamespace(nominal_change=0.002, nominal_periodic=True)
+    exps = [SimpleNamespace(spread=0.005, ev=ev)]
+    floor2 = sel.floor2_of(exps)
+    cur0, left = 0.6, 0.4  # the play alone removes 56 % of the error: partial
+    play = sel.Candidate("cam_backlash", {"g3": 1e-3}, (), select_nrmse=left, fit_nrmse=left)
+    unb = sel.Candidate("rocker_unbalance", {"torque": 0.5, "phase": 0.5}, (),
+                        select_nrmse=0.59, fit_nrmse=0.59)
+    g3 = Effect("cam_backlash", {"g3": 1.6e-3})
+    scanned = sel.Candidate("rocker_unbalance", {"torque": 1.2, "phase": 0.3}, (g3,),
+                            select_nrmse=scanned_left, fit_nrmse=scanned_left)
+    banded = sel.Candidate("rocker_unbalance", {"torque": 1.7, "phase": 0.1}, (g3,),
+                           select_nrmse=0.008, fit_nrmse=0.008)
+    errs = [((), cur0), (play.model, left), (scanned.model, scanned_left),
+            (banded.model, 0.008)]
+    calls: list[tuple] = []
+
+    class Round:
+        def __init__(self, *_a, **_k):
+            pass
+
+        def cheap_in_full(self):
+            return [unb]
+
+        pairable = more_pairable = unfitted = cheap_in_full
+
+        def complete(self, _best):
+            return [unb]
+
+        def said(self, _say):
+            return [sel.Candidate("rocker_unbalance", unb.parameters, play.model,
+                                  select_nrmse=0.39, fit_nrmse=0.39)]
+
+    def impact(_e, fits, _say, _w, only=None):
+        calls.append(([c.name for c in fits], only))
+        return banded
+
+    floors = iter([floor2])
+
+    def floor_with(_e, chosen, *_a):
+        try:
+            return next(floors)
+        except StopIteration:
+            raise TakenError(chosen) from None
+
+    monkeypatch.setattr(sel, "pooled", lambda _e, _p, model, weighted=False: (
+        next((v for m, v in errs if m == tuple(model)), 0.5), 0.0))
+    monkeypatch.setattr(sel, "_fit_all", lambda *_a: [play, unb])
+    monkeypatch.setattr(sel, "_Round", Round)
+    monkeypatch.setattr(sel, "_scan_pairs", lambda *_a, **_k: scanned)
+    monkeypatch.setattr(sel, "_impact_pair", impact)
+    monkeypatch.setattr(sel, "_rescan_alone", lambda _e, model: model)
+    monkeypatch.setattr(sel, "other_branch", lambda *_a, **_k: None)
+    monkeypatch.setattr(sel, "joint_refine", lambda _e, model, *_a, **_k: model)
+    monkeypatch.setattr(sel, "shake", lambda _e, model, *_a, **_k: model)
+    monkeypatch.setattr(sel, "_floor_with", floor_with)
+    with pytest.raises(TakenError) as got:
+        sel.select(exps, ("cam_backlash", "rocker_unbalance"), lambda _s: None, workers=1)
+    (chosen,) = got.value.args
+    if banded_called:
+        assert calls == [(["cam_backlash", "rocker_unbalance"], "cam_backlash")]
+        assert tuple(chosen) == banded.model
+    else:
+        assert calls == []
+        assert tuple(chosen) == scanned.model
