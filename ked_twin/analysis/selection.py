@@ -10,10 +10,11 @@ single effect does but one removes a fifth, pairs of effects are tried (a worn m
 has one fault), and so they are where the first removes half but not nine tenths, or leaves
 25 times the floor's mean square with its own step sensitivity (a play fitted without the
 unbalance that rattles it takes a wrong size, and what it rattles against does not help
-alone). Where the nominal twin leaves 25 times the floor's mean square, a play and an
-unbalance are also fitted together in widening bands (_impact_pair): their cost is smooth
-only below the ringing. At most three; then every parameter is refined jointly. Where the
-machine does not repeat its cycle at the recorded speed, no effect is blamed for the spread.
+alone). Where the nominal twin leaves 25 times the floor's mean square, or a lone play's pair
+scan leaves more than the stop, a play and an unbalance are also fitted together in widening
+bands (_impact_pair): their cost is smooth only below the ringing. At most three; then every
+parameter is refined jointly. Where the machine does not repeat its cycle at the recorded
+speed, no effect is blamed for the spread.
 Once effects are taken, the floor for the next grows by what they add to the twin's own step
 sensitivity (its answer at twice the integration steps): a play's impacts make the twin's
 cycle a few percent uncertain against any other machine, and a next effect must not be fitted
@@ -423,6 +424,7 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
     #                  LEFT_OVER x the floor with it (judged once that floor is known)
     took_first = False  # the first effect was taken in the last round, alone
     ties: dict[str, list[str]] = {}  # per effect taken: the candidates as good in its round
+    free_offset = "tacho_offset" in candidates  # the tachometer's correction a nuisance here
     floor2_0 = floor2
     floored: set[str] = set()  # the effects whose step sensitivity floor2 holds
     freed_tried = False  # a round has fitted the candidates with the correction freed
@@ -481,7 +483,7 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
                                full=rnd.pairable, more=rnd.more_pairable)
             if pair is None or pair.fit_nrmse**2 >= STOP * floor2_0:
                 pair = _better_pair(pair, _impact_pair(exps, rounds[0], say, workers,
-                                                       real_of(chosen)[0].name))
+                                                       real_of(chosen)[0].name, free_offset))
             rnd.complete(pair.select_nrmse if pair is not None else math.inf)
             fits = rnd.said(say)
             unfitted = rnd.unfitted()
@@ -492,7 +494,7 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
                 fits = _joint_refits(exps, fits, say, workers)
                 fits = _offset_freed(exps, fits, names, chosen, say, workers, floor2)
                 freed_tried = freed_tried or _correction(chosen) is not None
-            if not chosen and "tacho_offset" in candidates:
+            if not chosen and free_offset:
                 fits = _offset_refits(exps, fits, say, workers, floor2)
                 fits = _offset_undone(exps, fits, names, say, workers, floor2)
         if within and not any(cur**2 - c.select_nrmse**2 >= _later_share(c, rounds[0])
@@ -542,7 +544,8 @@ def select(exps: list[Experiment], candidates: tuple[str, ...] = fx.NAMES,
                 if gain >= PAIR_SHARE * excess else None
             if cur**2 >= LEFT_OVER * floor2 and (
                     pair is None or pair.fit_nrmse**2 >= STOP * floor2):
-                pair = _better_pair(pair, _impact_pair(exps, fits, say, workers))
+                pair = _better_pair(pair, _impact_pair(exps, fits, say, workers,
+                                                       free_offset=free_offset))
             gain2 = cur**2 - pair.select_nrmse**2 if pair else 0.0
             if pair is None or gain2 < ADD_SHARE * excess:
                 reason = (f"no effect or pair removes half of the error above the floor (best "
@@ -963,16 +966,25 @@ def _best_pair(exps, fits: list[Candidate], say, workers, floor2: float) -> Cand
 # lone fits 0.96 mrad and 0.52 N m), while below the ringing it is a smooth bowl. The partner
 # is a torque with a phase (its "torque" and "phase" parameters)
 IMPACT_PAIRS = (("cam_backlash", "rocker_unbalance"),)
-BANDS_HZ = (40.0, 80.0, 160.0, None)  # each stage's band: the harmonics below it (None: all)
-IMPACT_SIZES = (0.12, 0.22, 0.4, 0.67)  # the play's starts, shares of its upper bound
+BANDS_HZ = (40.0, 80.0, 160.0, None)  # each stage's band: about the harmonics below it (None:
+#                                       all)
+IMPACT_SHARES = (0.12, 0.22, 0.4, 0.67)  # the play's starts, shares of its upper bound
 IMPACT_PHASES = 4  # the partner's phase starts around the turn
 IMPACT_TOP = 3     # the best starts in the lowest band carried up the bands
 
 
+def _impact_pairs_of(fits: list[Candidate], only: str | None = None
+                     ) -> list[tuple[Candidate, Candidate]]:
+    """The impact pairs (IMPACT_PAIRS) whose effects were both fitted alone in fits, as their
+    lone fits (only: the pairs holding this effect)."""
+    lone = {c.name: c for c in fits if c.error is None}
+    return [(lone[a], lone[b]) for a, b in IMPACT_PAIRS
+            if a in lone and b in lone and only in (None, a, b)]
+
+
 def _impact_ready(fits: list[Candidate]) -> bool:
     """Whether both effects of an impact pair were fitted alone in this round."""
-    ok = {c.name for c in fits if c.error is None}
-    return any(a in ok and b in ok for a, b in IMPACT_PAIRS)
+    return bool(_impact_pairs_of(fits))
 
 
 def _better_pair(a: Candidate | None, b: Candidate | None) -> Candidate | None:
@@ -985,7 +997,7 @@ def _better_pair(a: Candidate | None, b: Candidate | None) -> Candidate | None:
 def _banded(exps: list[Experiment], effects: Effects, hz: float | None,
             wide: bool = False) -> tuple[Effects, float]:
     """effects refined jointly on the fit cycles low-passed to hz (each experiment's harmonics
-    below it; None: the full band), and their cost there (sum of squares, scaled as
+    up to about it; None: the full band), and their cost there (sum of squares, scaled as
     joint_refine's). wide: angles searched half a turn either way."""
     x0, lo, hi = _pack(effects)
     if wide:
@@ -1028,27 +1040,26 @@ def _wrapped(effects: Effects) -> Effects:
 
 
 def _impact_pair(exps: list[Experiment], fits: list[Candidate], say, workers: int,
-                 only: str | None = None) -> Candidate | None:
+                 only: str | None = None, free_offset: bool = True) -> Candidate | None:
     """An impact pair (IMPACT_PAIRS) fitted by continuation in bandwidth: from a grid of starts
     (the play's size across its range, the partner's phase around the turn, its torque as
     fitted alone, within 0.5-2.5 N m) in the lowest band, the best IMPACT_TOP carried up band
     by band to the full one; the best there, or None where the pair's effects were not both
-    fitted alone (only: a pair holding this effect)."""
-    lone = {c.name: c for c in fits if c.error is None}
+    fitted alone (only: a pair holding this effect). free_offset: the tachometer's correction
+    fitted with them, from the lone play's."""
     best: Candidate | None = None
-    for impact, partner in IMPACT_PAIRS:
-        if impact not in lone or partner not in lone or only not in (None, impact, partner):
-            continue
+    for play, partner in _impact_pairs_of(fits, only):
         t0, e0 = time.perf_counter(), sum(e.ev.evals for e in exps)
-        (size,) = _free(lone[impact].effect)
-        top = fx.bounds(impact)[size][1]
-        p0 = dict(lone[partner].parameters)
+        (size,) = _free(play.effect)
+        top = fx.bounds(play.name)[size][1]
+        p0 = dict(partner.parameters)
         p0["torque"] = float(np.clip(p0["torque"], 0.5, 2.5))
         # the tachometer's correction free too: the bands below the ringing see it as the
         # play's timing (a 0.8 deg one left every start of that draw at the lone sizes)
-        starts = [(Effect("tacho_offset", {"deg": 0.0}), Effect(impact, {size: f * top}),
-                   Effect(partner, {**p0, "phase": 2.0 * math.pi * j / IMPACT_PHASES}))
-                  for f in IMPACT_SIZES for j in range(IMPACT_PHASES)]
+        off = (Effect("tacho_offset", {"deg": _offset_deg(play.base)}),) if free_offset else ()
+        starts = [(*off, Effect(play.name, {size: f * top}),
+                   Effect(partner.name, {**p0, "phase": 2.0 * math.pi * j / IMPACT_PHASES}))
+                  for f in IMPACT_SHARES for j in range(IMPACT_PHASES)]
         with ThreadPoolExecutor(max_workers=workers) as pool:
             low = list(pool.map(lambda m: _banded(exps, m, BANDS_HZ[0], wide=True), starts))
         low.sort(key=lambda r: r[1])
@@ -1061,15 +1072,15 @@ def _impact_pair(exps: list[Experiment], fits: list[Candidate], say, workers: in
         with ThreadPoolExecutor(max_workers=workers) as pool:
             ends = list(pool.map(climb, [m for m, _ in low[:IMPACT_TOP]]))
         model = _wrapped(min(ends, key=lambda m: _fit_err(exps, m)))
-        if abs(model[0].parameters["deg"]) < OFFSET_MOVE_DEG:  # no correction to speak of
+        if off and abs(model[0].parameters["deg"]) < OFFSET_MOVE_DEG:  # no correction to speak of
             model = model[1:]
         err = pooled(exps, "select", model, weighted=True)[0]
+        seconds, runs = time.perf_counter() - t0, sum(e.ev.evals for e in exps) - e0
         say(f"  {_names(model)} fitted in widening bands ({len(starts)} starts, "
-            f"{time.perf_counter() - t0:.1f} s, {sum(e.ev.evals for e in exps) - e0} model "
-            "runs): "
+            f"{seconds:.1f} s, {runs} model runs): "
             f"select nrmse {err:.4f}  {' '.join(_fmt(e.parameters) for e in model)}")
         cand = Candidate(model[-1].name, model[-1].parameters, model[:-1], select_nrmse=err,
-                         fit_nrmse=_fit_err(exps, model))
+                         fit_nrmse=_fit_err(exps, model), seconds=seconds, evals=runs)
         best = _better_pair(best, cand)
     return best
 

@@ -778,12 +778,18 @@ def test_a_play_rattled_by_a_large_unbalance_is_fitted_in_widening_bands():
     assert _impact_pair(exps, lone, said.append, 2, only="belt_meshing") is None
 
 
-@pytest.mark.parametrize("cur0, tried", [(0.495, True), (0.05, False)])
-def test_an_impact_pair_is_fitted_in_bands_only_where_much_is_left(monkeypatch, cur0, tried):
+@pytest.mark.parametrize("cur0, pair_left, unb_fitted, outcome", [
+    (0.495, 0.008, True, "taken"), (0.495, 0.45, True, "refused"),
+    (0.495, 0.008, False, "not tried"), (0.05, 0.008, True, "not tried")])
+def test_an_impact_pair_is_fitted_in_bands_only_where_much_is_left(monkeypatch, cur0,
+                                                                    pair_left, unb_fitted,
+                                                                    outcome):
     """Where no single effect removes a fifth of what the nominal twin leaves and that is
     LEFT_OVER x the floor's mean square or more, the play and the unbalance fitted alone are
     fitted together in widening bands, and the pair is taken where it removes half of the
-    error above the floor; near the floor nothing is tried. Fits and errors are stubbed."""
+    error above the floor (0.008 left of 0.495), refused where it does not (0.45); nothing is
+    tried near the floor (0.05) or where the unbalance's lone fit failed. Fits and errors are
+    stubbed."""
     from types import SimpleNamespace
 
     import ked_twin.analysis.selection as sel
@@ -793,21 +799,22 @@ def test_an_impact_pair_is_fitted_in_bands_only_where_much_is_left(monkeypatch, 
     lone = [sel.Candidate("cam_backlash", {"g3": 1e-3}, (), select_nrmse=0.98 * cur0,
                           fit_nrmse=0.98 * cur0),
             sel.Candidate("rocker_unbalance", {"torque": 0.5, "phase": 0.5}, (),
-                          select_nrmse=0.99 * cur0, fit_nrmse=0.99 * cur0)]
+                          select_nrmse=0.99 * cur0, fit_nrmse=0.99 * cur0,
+                          error=None if unb_fitted else "the fitter raised")]
     pair = sel.Candidate("rocker_unbalance", {"torque": 1.7, "phase": 0.1},
-                         (Effect("cam_backlash", {"g3": 1.6e-3}),), select_nrmse=0.008,
-                         fit_nrmse=0.008)
+                         (Effect("cam_backlash", {"g3": 1.6e-3}),), select_nrmse=pair_left,
+                         fit_nrmse=pair_left)
     calls = []
 
-    def banded(_e, fits, _say, _w, only=None):
-        calls.append([c.name for c in fits])
-        return pair
+    def banded(_e, fits, _say, _w, only=None, free_offset=True):
+        calls.append(([c.name for c in fits], free_offset))
+        return pair if sel._impact_ready(fits) else None
 
     class TakenError(Exception):
         pass
 
-    def stop(*_a, **_k):  # what follows a pair taken (its floor) is not what is checked
-        raise TakenError
+    def stop(_e, chosen, *_a, **_k):  # what follows a pair taken (its floor) is not checked
+        raise TakenError(chosen)
 
     monkeypatch.setattr(sel, "pooled", lambda _e, _p, model, weighted=False: (
         pair.select_nrmse if model == pair.model else cur0, 0.0))
@@ -815,14 +822,70 @@ def test_an_impact_pair_is_fitted_in_bands_only_where_much_is_left(monkeypatch, 
     monkeypatch.setattr(sel, "_impact_pair", banded)
     monkeypatch.setattr(sel, "other_branch", lambda *_a, **_k: None)
     monkeypatch.setattr(sel, "_floor_with", stop)
-    if not tried:
-        got = sel.select(exps, ("cam_backlash", "rocker_unbalance"), lambda _s: None,
-                         workers=1)
-        assert got.effects == () and "removes only" in got.reason and calls == []
+    names = ("cam_backlash", "rocker_unbalance")
+    if outcome != "taken":
+        got = sel.select(exps, names, lambda _s: None, workers=1)
+        assert got.effects == ()
+        if outcome == "refused":
+            assert "no effect or pair removes half" in got.reason
+            assert calls == [(list(names), False)]  # no tacho_offset candidate: none freed
+        else:
+            assert "removes only" in got.reason and calls == []
         return
-    with pytest.raises(TakenError):
-        sel.select(exps, ("cam_backlash", "rocker_unbalance"), lambda _s: None, workers=1)
-    assert calls == [["cam_backlash", "rocker_unbalance"]]
+    with pytest.raises(TakenError) as taken:
+        sel.select(exps, names, lambda _s: None, workers=1)
+    assert tuple(taken.value.args[0]) == pair.model
+    assert calls == [(list(names), False)]
+
+
+def test_an_impact_pairs_starts_carry_the_lone_plays_correction_and_a_small_one_is_dropped(
+        monkeypatch):
+    """The banded fit starts the tachometer's correction from the one the lone play was
+    fitted with (an offset undone can be several degrees), frees none where the correction is
+    no candidate, and drops a fitted correction under OFFSET_MOVE_DEG from the pair. The band
+    fits are stubbed: each start comes back as it went in, its correction set to `fitted`."""
+    from types import SimpleNamespace
+
+    import ked_twin.analysis.selection as sel
+
+    exps = [SimpleNamespace(ev=SimpleNamespace(evals=0))]
+    off = Effect("tacho_offset", {"deg": -3.2})
+    play = sel.Candidate("cam_backlash", {"g3": 1e-3}, (off,), select_nrmse=0.4)
+    unb = sel.Candidate("rocker_unbalance", {"torque": 0.3, "phase": 0.5}, (),
+                        select_nrmse=0.45)
+    fitted = {"deg": 0.0}
+    seen: list[tuple] = []
+
+    def banded(_e, model, hz, wide=False):
+        seen.append((hz, model))
+        return tuple(Effect(e.name, {"deg": fitted["deg"]}) if e.name == "tacho_offset" else e
+                     for e in model), 0.0
+
+    monkeypatch.setattr(sel, "_banded", banded)
+    monkeypatch.setattr(sel, "_fit_err", lambda _e, model: 0.01)
+    monkeypatch.setattr(sel, "pooled", lambda *_a, **_k: (0.01, 0.0))
+
+    def names(model):
+        return [e.name for e in model]
+
+    fitted["deg"] = 0.8
+    got = sel._impact_pair(exps, [play, unb], lambda _s: None, 1)
+    low = [m for hz, m in seen if hz == sel.BANDS_HZ[0]]
+    assert len(low) == len(sel.IMPACT_SHARES) * sel.IMPACT_PHASES
+    assert {m[0].parameters["deg"] for m in low} == {-3.2}
+    assert {round(m[1].parameters["g3"] / 6e-3, 2) for m in low} == set(sel.IMPACT_SHARES)
+    assert all(m[2].parameters["torque"] == 0.5 for m in low)  # 0.3 N m alone: clipped up
+    assert names(got.model) == ["tacho_offset", "cam_backlash", "rocker_unbalance"]
+    assert got.model[0].parameters["deg"] == 0.8
+
+    fitted["deg"] = 0.5 * sel.OFFSET_MOVE_DEG
+    got = sel._impact_pair(exps, [play, unb], lambda _s: None, 1)
+    assert names(got.model) == ["cam_backlash", "rocker_unbalance"]
+
+    seen.clear()
+    got = sel._impact_pair(exps, [play, unb], lambda _s: None, 1, free_offset=False)
+    assert all("tacho_offset" not in names(m) for _, m in seen)
+    assert names(got.model) == ["cam_backlash", "rocker_unbalance"]
 
 
 def test_wrapped_brings_phases_back_into_their_turn_and_leaves_a_window_its_span():
@@ -837,13 +900,15 @@ def test_wrapped_brings_phases_back_into_their_turn_and_leaves_a_window_its_span
     assert got[2] == load  # the whole turn stays the whole turn
 
 
-@pytest.mark.parametrize("scanned_left, banded_called", [(0.3, True), (0.01, False)])
+@pytest.mark.parametrize("scanned_left, banded_left, banded_called", [
+    (0.3, 0.008, True), (0.05, 0.2, True), (0.01, 0.008, False)])
 def test_a_lone_plays_pair_scan_short_of_the_floor_is_tried_in_bands(monkeypatch, scanned_left,
-                                                                     banded_called):
+                                                                     banded_left, banded_called):
     """After a lone play that leaves much (the partial path), its pair scan stopping above the
-    stop (0.3 NRMSE left) has the play and the first round's unbalance fitted in widening
-    bands as well, and the better pair is the one taken; a scan that reaches the floor (0.01)
-    is taken as it is, with no banded fit. Fits, errors and floors are stubbed."""
+    stop (0.3 or 0.05 NRMSE left) has the play and the first round's unbalance fitted in
+    widening bands as well, and the better pair is the one taken (the banded one at 0.008, the
+    scanned one where the bands leave 0.2); a scan that reaches the floor (0.01) is taken as it
+    is, with no banded fit. Fits, errors and floors are stubbed."""
     from types import SimpleNamespace
 
     import ked_twin.analysis.selection as sel
@@ -862,9 +927,9 @@ def test_a_lone_plays_pair_scan_short_of_the_floor_is_tried_in_bands(monkeypatch
     scanned = sel.Candidate("rocker_unbalance", {"torque": 1.2, "phase": 0.3}, (g3,),
                             select_nrmse=scanned_left, fit_nrmse=scanned_left)
     banded = sel.Candidate("rocker_unbalance", {"torque": 1.7, "phase": 0.1}, (g3,),
-                           select_nrmse=0.008, fit_nrmse=0.008)
+                           select_nrmse=banded_left, fit_nrmse=banded_left)
     errs = [((), cur0), (play.model, left), (scanned.model, scanned_left),
-            (banded.model, 0.008)]
+            (banded.model, banded_left)]
     calls: list[tuple] = []
 
     class Round:
@@ -883,8 +948,8 @@ def test_a_lone_plays_pair_scan_short_of_the_floor_is_tried_in_bands(monkeypatch
             return [sel.Candidate("rocker_unbalance", unb.parameters, play.model,
                                   select_nrmse=0.39, fit_nrmse=0.39)]
 
-    def impact(_e, fits, _say, _w, only=None):
-        calls.append(([c.name for c in fits], only))
+    def impact(_e, fits, _say, _w, only=None, free_offset=True):
+        calls.append(([c.name for c in fits], only, free_offset))
         return banded
 
     floors = iter([floor2])
@@ -910,8 +975,9 @@ def test_a_lone_plays_pair_scan_short_of_the_floor_is_tried_in_bands(monkeypatch
         sel.select(exps, ("cam_backlash", "rocker_unbalance"), lambda _s: None, workers=1)
     (chosen,) = got.value.args
     if banded_called:
-        assert calls == [(["cam_backlash", "rocker_unbalance"], "cam_backlash")]
-        assert tuple(chosen) == banded.model
+        assert calls == [(["cam_backlash", "rocker_unbalance"], "cam_backlash", False)]
+        better = banded if banded_left < scanned_left else scanned
+        assert tuple(chosen) == better.model
     else:
         assert calls == []
         assert tuple(chosen) == scanned.model
