@@ -176,6 +176,15 @@ class Evaluator:
         dyn = tuple(e for e in effects if e.name not in fx.MEASUREMENT)
         if _key(dyn) != key:  # what the sensors read changes no motion: the motion's solve
             return self._solve(dyn, near)
+        out = self._steady(dyn, near)
+        if len(self._solved) > 4096:
+            self._solved = {(): self._solved[()]}
+            self._near_jacs.clear()
+        self._solved[key] = out
+        return out
+
+    def _steady(self, dyn: Effects, near: Effects | None) -> tuple[np.ndarray, np.ndarray]:
+        """The shooting solve behind _solve (uncached): dyn holds no measurement effect."""
         self.evals += 1
         _runs.n = runs_here() + 1
         m2, p, nodes = fx.apply(self.m, self.rpm, self.own + dyn)
@@ -190,12 +199,19 @@ class Evaluator:
                           stall_tol=self.stall_tol)
         if ss.change > max(5e-3, 3 * self.nominal_change):
             ss = _better(ss, m2, self.rpm, p, nodes, x0, self.steps)
-        out = (ss.cycle, ss.x0)
-        if len(self._solved) > 4096:
-            self._solved = {(): self._solved[()]}
-            self._near_jacs.clear()
-        self._solved[key] = out
-        return out
+        return ss.cycle, ss.x0
+
+    def predict_from_start(self, effects: Effects) -> np.ndarray:
+        """predict() solved afresh from where the finer twin's solves start (the branch's
+        state, or the rebranched kinds'), not from a fit's neighbouring start; uncached, so the
+        fits' own answers stay as they were. Near-undamped modes keep a solve's cycle a few
+        per mille off the orbit it stopped short of, differently from each start (a fitted
+        unbalance at 344.9 rpm: 1.8 % between the two starts, 0.3-0.6 % between the two
+        step sizes from one)."""
+        dyn = tuple(e for e in effects if e.name not in fx.MEASUREMENT)
+        if not dyn:
+            return self.predict(effects)
+        return self.measured(effects, self._steady(dyn, None)[0])
 
     def rebranch(self, effects: Effects, x0: np.ndarray, origin: str) -> None:
         """Solve every model holding the kinds of `effects` from x0 from now on: a steady

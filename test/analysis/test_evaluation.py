@@ -37,6 +37,23 @@ def test_a_view_near_a_model_solves_from_its_settled_state(monkeypatch):
     assert cycle_change(a, b) < 3e-3
 
 
+def test_predict_from_start_solves_from_the_branch_and_leaves_the_fits_answer_cached():
+    """The step floor's coarse side (predict_from_start) is the model solved from the
+    branch's state, as the finer twin's solves start, even where a fit has solved it from a
+    neighbouring model's state; the fit's cached answer stays what it was."""
+    from ked_twin.analysis.evaluation import View
+
+    ev = Evaluator(nominal(), 251.3, 512)
+    unb = Effect("rocker_unbalance", {"torque": 0.9, "phase": 2.1})
+    view = View(ev).near(Effect("rocker_unbalance", {"torque": 1.6, "phase": 2.6}))
+    fitted = view.predict(unb).copy()  # solved from the neighbour's settled state
+    fresh = Evaluator(nominal(), 251.3, 512).predict(unb)  # from the branch
+    assert not np.array_equal(fitted, fresh)
+    assert np.array_equal(ev.predict_from_start((unb,)), fresh)
+    assert np.array_equal(ev.predict(unb), fitted)
+    assert np.array_equal(ev.predict_from_start(()), ev.nominal)
+
+
 def test_model_runs_are_counted_per_thread_and_never_for_a_sensor_change():
     """A fit's model runs are its own thread's (fits run side by side on one evaluator, whose
     `evals` holds them all: the pair search's cheap or dear choice read the others' too), and
