@@ -158,12 +158,12 @@ class Evaluator:
     def rows_state(self, effects: Effects) -> np.ndarray:
         """The settled cycle-start state of the machine with effects (on this branch, or the
         response rebranch moved their kinds to)."""
-        return self._solve(tuple(e for e in effects if e.name not in fx.MEASUREMENT))[1]
+        return self._solve(fx.motion_of(effects))[1]
 
     def origin_of(self, effects: Effects) -> str:
         """How the response the machine with effects is solved on was reached: the branch's
         origin, or the one rebranch moved their kinds to."""
-        kinds = self._rebranch_kinds(tuple(e for e in effects if e.name not in fx.MEASUREMENT))
+        kinds = self._rebranch_kinds(fx.motion_of(effects))
         return self.branch.origin if kinds is None else self.rebranched[kinds][2]
 
     def _solve(self, effects: Effects, near: Effects | None = None
@@ -173,7 +173,7 @@ class Evaluator:
         hit = self._solved.get(key)
         if hit is not None:
             return hit
-        dyn = tuple(e for e in effects if e.name not in fx.MEASUREMENT)
+        dyn = fx.motion_of(effects)
         if _key(dyn) != key:  # what the sensors read changes no motion: the motion's solve
             return self._solve(dyn, near)
         out = self._steady(dyn, near)
@@ -208,7 +208,7 @@ class Evaluator:
         per mille off the orbit it stopped short of, differently from each start (a fitted
         unbalance at 344.9 rpm: 1.8 % between the two starts, 0.3-0.6 % between the two
         step sizes from one)."""
-        dyn = tuple(e for e in effects if e.name not in fx.MEASUREMENT)
+        dyn = fx.motion_of(effects)
         if not dyn:
             return self.predict(effects)
         return self.measured(effects, self._steady(dyn, None)[0])
@@ -300,7 +300,7 @@ class Evaluator:
         computed once per near start (a local search's points are small changes of that
         machine, whose map differs from the branch's where the effect is large), else the
         branch's."""
-        dyn = tuple(e for e in near or () if e.name not in fx.MEASUREMENT)
+        dyn = fx.motion_of(near or ())
         if not dyn:
             return self.jacobian()
         key = _key(dyn)

@@ -725,7 +725,7 @@ def other_branch(exps: list[Experiment], effects: Effects, say: Callable[[str], 
     and effects fitted on the other stop short of it (1.82 N m): where none is found at their
     sizes, it is looked for at sizes 10 % larger and smaller (REBRANCH_STRETCH), and the
     effects are returned at the size it was found at."""
-    dyn = tuple(e for e in real_of(effects) if e.name not in fx.MEASUREMENT)
+    dyn = fx.motion_of(real_of(effects))
     if not dyn:
         return None
     found: list[tuple[Experiment, float, float, Branch, float, Effects, Effects]] = []
@@ -734,7 +734,7 @@ def other_branch(exps: list[Experiment], effects: Effects, say: Callable[[str], 
         cost, _ = _seen_best(ev, effects, ev.rows(effects), e.fit)
         for s in REBRANCH_STRETCH:
             model = stretched(ev.m, effects, s)
-            sized = tuple(x for x in real_of(model) if x.name not in fx.MEASUREMENT)
+            sized = fx.motion_of(real_of(model))
             m2, p, nodes = fx.apply(ev.m, e.rpm, ev.own + sized)
             best = None
             here = ev.rows(model)[:, C["ddgamma5"]]  # the response the solves continue to

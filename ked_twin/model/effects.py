@@ -111,6 +111,11 @@ DRIFTS = {"flywheel_change": "J2", "belt_stiffness_loss": "k4", "friction_increa
           "cam_backlash": "g3"}  # effects that are a parameter of the machine itself
 
 
+def motion_of(effects: Effects) -> Effects:
+    """The effects that change the motion: effects without what only the sensors read."""
+    return tuple(e for e in effects if e.name not in MEASUREMENT)
+
+
 def as_effects(x: Effect | Effects | list[Effect] | None) -> Effects:
     """None, one Effect or a sequence of them, as a tuple."""
     if x is None:
