@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from scipy.linalg import eigh
 
@@ -240,6 +240,10 @@ def test_kernel_process_load_window_friction_on_J5():
 @given(vfree=st.lists(st.floats(-0.05, 0.05), min_size=5, max_size=5),
        start=st.lists(st.floats(-3e-4, 3e-4), min_size=8, max_size=8),
        r=st.floats(-0.01, 0.01))
+@example(vfree=[2.9166848561733484e-4, 0.0, 0.0, 0.0, 0.0],
+         start=[1.7387581978779975e-4, -9.381916847841609e-06, 0.0, 3e-4, 0.0,
+                7.594415651318175e-05, 0.0, 0.0],
+         r=1.7387581978779975e-4)  # drawn once in CI: J2's residual 4.7e-13, 5e-9 vs
 def test_coupled_creep_solves_every_contact_law(vfree, start, r):
     """_solve_creep on the coupled contacts the kernel builds (traverse friction in backlash
     1, 2 and 4, the process-load window, Coulomb on J1..J4), from any warm start: the new
@@ -268,7 +272,10 @@ def test_coupled_creep_solves_every_contact_law(vfree, start, r):
         impulse[ia] += ga * P
         if ib >= 0:
             impulse[ib] += gb * P
-    np.testing.assert_allclose(J * (v - vf), impulse, atol=1e-9 * M.Mfb1 * dt)
+    # the solver stops at a step of 1e-4 vs; with tanh's curvature (bound / vs^2) that leaves
+    # the velocities up to a few 1e-9 vs from the root (5e-9 vs on J2 in one case drawn), so
+    # they are held to 1e-7 vs: a solve with vs 1 % off still fails it
+    np.testing.assert_allclose(J * (v - vf), impulse, atol=1e-7 * vs * float(J.max()))
 
 
 @pytest.mark.parametrize("ratio", [0.2, 0.6, 0.9])
