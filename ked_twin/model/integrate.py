@@ -11,7 +11,8 @@ part second order.
 Friction (Coulomb on J1..J4, traverse friction in the belt backlashes, the process-load hook)
 is resolved implicitly in the new velocity, so it adds no step limit. The law is the set-valued
 one (each friction impulse in [-Mf*dt, Mf*dt], stopping its relative velocity or saturating;
-coupled contacts by projected Gauss-Seidel) where every belt is thrown onto a flank each cycle.
+coupled contacts by projected Gauss-Seidel, exactly where that is slow) where every belt is
+thrown onto a flank each cycle.
 Where a belt's traverse friction can carry all it transmits (low speeds: dynamics.creep_scale),
 that law lets it ride anywhere inside its backlash for ever, a continuum of steady states; there
 friction creeps as MODEL.md's reference: R = -Mf*tanh(w/v_s) of the relative velocity after the
@@ -87,10 +88,97 @@ def _creep(w, b, vs):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _solve_contacts(c, nc, v, Jinv):
-    """Projected Gauss-Seidel on the set-valued law: each impulse in [-bound, bound], stopping
-    its relative velocity or saturating against it."""
-    for _it in range(200):
+def _single(a, Ji, kp, kw, n):
+    """(v, slides) of one inertia under its own friction contacts (no coupling): the v that
+    minimizes Ji/2 (v - a)^2 + sum_k kw[k] |v - kp[k]| over its n <= 2 kinks kp (where a
+    contact's relative velocity is zero; kw: its bound), and whether v lies off every kink
+    (sliding: dv/da = 1) or sticks at one (dv/da = 0)."""
+    if n == 0:
+        return a, True
+    c0, w0 = kp[0], kw[0]
+    if n == 1:
+        v = a + w0 / Ji
+        if v < c0:
+            return v, True
+        v = a - w0 / Ji
+        if v > c0:
+            return v, True
+        return c0, False
+    c1, w1 = kp[1], kw[1]
+    if c1 < c0:
+        c0, w0, c1, w1 = c1, w1, c0, w0
+    v = a + (w0 + w1) / Ji  # below both kinks
+    if v < c0:
+        return v, True
+    v = a + (w1 - w0) / Ji  # between them
+    if v <= c0:
+        return c0, False
+    if v < c1:
+        return v, True
+    v = a - (w0 + w1) / Ji  # above both
+    if v <= c1:
+        return c1, False
+    return v, True
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _coupled_pair(c, j, vfree, J, work):
+    """Contact j (a belt's traverse friction, coupling inertias i_a and i_b) solved exactly
+    with each inertia's own contacts (in work, as _single takes them): its impulse P in
+    [-bound, bound] opposes its relative velocity w, which is zero where |P| < bound. Each
+    inertia's velocity is _single's answer under P, so w(P) is continuous, piecewise linear
+    and nondecreasing, with at most five pieces: a Newton step on the piece it stands on
+    lands on the root if the root is there, a bisection of the bracket otherwise.
+    Returns (P, v_a, v_b)."""
+    ia, ga, ib, gb, off, bnd = int(c[j, 0]), c[j, 1], int(c[j, 2]), c[j, 3], c[j, 4], c[j, 5]
+    na, nb = int(work[ia, 4]), int(work[ib, 4])
+    lo, hi = -bnd, bnd
+    va, _ = _single(vfree[ia] + ga * lo / J[ia], J[ia], work[ia, 0:2], work[ia, 2:4], na)
+    vb, _ = _single(vfree[ib] + gb * lo / J[ib], J[ib], work[ib, 0:2], work[ib, 2:4], nb)
+    w_lo = off + ga * va + gb * vb
+    if w_lo >= 0.0:  # slides the positive way even against the full bound
+        return lo, va, vb
+    va, _ = _single(vfree[ia] + ga * hi / J[ia], J[ia], work[ia, 0:2], work[ia, 2:4], na)
+    vb, _ = _single(vfree[ib] + gb * hi / J[ib], J[ib], work[ib, 0:2], work[ib, 2:4], nb)
+    w_hi = off + ga * va + gb * vb
+    if w_hi <= 0.0:
+        return hi, va, vb
+    P = lo - w_lo * (hi - lo) / (w_hi - w_lo)
+    for _it in range(60):
+        va, sa = _single(vfree[ia] + ga * P / J[ia], J[ia], work[ia, 0:2], work[ia, 2:4], na)
+        vb, sb = _single(vfree[ib] + gb * P / J[ib], J[ib], work[ib, 0:2], work[ib, 2:4], nb)
+        w = off + ga * va + gb * vb
+        if w == 0.0:
+            break
+        if w > 0.0:
+            hi = P
+        else:
+            lo = P
+        slope = (ga * ga / J[ia] if sa else 0.0) + (gb * gb / J[ib] if sb else 0.0)
+        Pn = P - w / slope if slope > 0.0 else 0.5 * (lo + hi)
+        if not lo < Pn < hi:
+            Pn = 0.5 * (lo + hi)
+        if abs(Pn - P) <= 1e-14 * bnd:
+            break
+        P = Pn
+    return P, va, vb
+
+
+PGS_SWEEPS = 4  # projected Gauss-Seidel sweeps before the exact solve takes over
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _solve_contacts(c, nc, v, vfree, J, Jinv, work):
+    """The friction contacts under the set-valued law: each impulse in [-bound, bound],
+    stopping its relative velocity or saturating against it. The new velocities go into v,
+    each contact's impulse into c[:, 7]; they are the minimum of
+    J/2 |v - vfree|^2 + sum_j bound_j |w_j(v)|, strictly convex in v, so unique.
+
+    Projected Gauss-Seidel from the impulses in c[:, 7] (v holding them) settles most steps in
+    one or two sweeps; where a belt coupling two inertias sticks while they rattle it converges
+    linearly (62 sweeps a step in a rattling cycle at 124.7 rpm), and after PGS_SWEEPS the
+    exact solve (_exact_contacts) takes over."""
+    for _it in range(PGS_SWEEPS):
         dmax = 0.0
         for j in range(nc):
             ia = int(c[j, 0])
@@ -114,7 +202,52 @@ def _solve_contacts(c, nc, v, Jinv):
                 if a > dmax:
                     dmax = a
         if dmax < 1e-10:
-            break
+            return
+    _exact_contacts(c, nc, v, vfree, J, work)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _exact_contacts(c, nc, v, vfree, J, work):
+    """_solve_contacts' problem solved exactly. The kernel's contacts act on one inertia each
+    (Coulomb on J1..J4, belt 1's traverse, the process-load window) or couple two (belt 2's
+    traverse: J1 with J2; belt 4's: J3 with J4), never one inertia in two couplings: each
+    inertia is solved in closed form under its own contacts (_single), each coupling by a
+    one-dimensional search over its impulse (_coupled_pair)."""
+    for i in range(5):
+        work[i, 4] = work[i, 5] = work[i, 6] = 0.0  # kinks; a coupling's impulse; coupled
+        v[i] = vfree[i]
+    for j in range(nc):
+        if c[j, 2] < 0.0:  # on one inertia: w = offset + g v is zero at v = -offset / g
+            ia = int(c[j, 0])
+            k = int(work[ia, 4])
+            work[ia, k] = -c[j, 4] / c[j, 1]
+            work[ia, 2 + k] = c[j, 5] * abs(c[j, 1])
+            work[ia, 4] = k + 1
+    for j in range(nc):
+        if c[j, 2] >= 0.0:
+            ia, ib = int(c[j, 0]), int(c[j, 2])
+            P, v[ia], v[ib] = _coupled_pair(c, j, vfree, J, work)
+            c[j, 7] = P
+            work[ia, 5], work[ib, 5] = c[j, 1] * P, c[j, 3] * P  # what it adds to each
+            work[ia, 6] = work[ib, 6] = 1.0
+    for i in range(5):
+        if work[i, 6] == 0.0:
+            v[i], _ = _single(vfree[i], J[i], work[i, 0:2], work[i, 2:4], int(work[i, 4]))
+    # the impulses of the one-inertia contacts: a sliding one's is its bound against w; a
+    # sticking one takes the rest of J (v - vfree) minus the coupling's share
+    for i in range(5):
+        rest = J[i] * (v[i] - vfree[i]) - work[i, 5]
+        stuck = -1
+        for j in range(nc):
+            if c[j, 2] < 0.0 and int(c[j, 0]) == i:
+                w = c[j, 4] + c[j, 1] * v[i]
+                if w == 0.0 and stuck < 0:
+                    stuck = j
+                else:
+                    c[j, 7] = -c[j, 5] if w > 0.0 else (c[j, 5] if w < 0.0 else 0.0)
+                    rest -= c[j, 1] * c[j, 7]
+        if stuck >= 0:
+            c[stuck, 7] = rest / c[stuck, 1]
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -233,7 +366,7 @@ def _coupled_friction(p, dt, da0, gap1, gap2, gap4, window, rigid, v, J, Jinv, v
 
     vfree holds the velocities before any friction; they are resolved together with the Coulomb
     friction of the inertias into v: by Newton under creep (from `last`, each kind's impulse of
-    the last step, which it updates), by projected Gauss-Seidel under the bare set-valued law.
+    the last step, which it updates), by _solve_contacts under the bare set-valued law.
     """
     creep = p[d.VS] > 0.0
     nc = 0
@@ -268,7 +401,7 @@ def _coupled_friction(p, dt, da0, gap1, gap2, gap4, window, rigid, v, J, Jinv, v
         for j in range(nc):
             last[int(contacts[j, 8])] = contacts[j, 7]
     else:
-        _solve_contacts(contacts, nc, v, Jinv)
+        _solve_contacts(contacts, nc, v, vfree, J, Jinv, work)
     return True
 
 

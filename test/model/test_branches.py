@@ -25,13 +25,14 @@ def test_single_branch_speed_gives_one_response():
 
 
 def test_a_stalled_shooting_is_replaced_by_a_converged_solve_of_the_same_cycle():
-    """At 160.4009 rpm (a nominal recording's measured speed) the shooting from the rigid state
-    stalls (its cycle changes by 3 %) a hair off a speed where it converges; the other starts
-    reach the same cycle and repeat it: the branch is that one, periodic, not the stall."""
+    """At 226.8 rpm the shooting from the rigid state stalls (its cycle changes by 2 %) a hair
+    off a speed where it converges (a nominal recording's measured 160.4009 rpm was such a
+    speed under the earlier contact solver); a run-up from rest reaches the cycle and repeats
+    it: the branch is that one, periodic, not the stall."""
     from ked_twin.analysis.evaluation import STEPS
     from ked_twin.model.integrate import steady_state
 
-    rpm = 160.40088391282484
+    rpm = 226.8
     stalled = steady_state(nominal(), rpm, steps_per_period=STEPS)
     assert not stalled.periodic and stalled.change > 0.01  # the case this test is about
     bs = find_branches(nominal(), rpm, spp=STEPS)

@@ -16,7 +16,16 @@ from scipy.linalg import eigh
 from ked_twin.model import dynamics as d
 from ked_twin.model import effects
 from ked_twin.model.effects import Effect
-from ked_twin.model.integrate import C, Sim, _add_contact, _creep, _solve_creep, steady_state
+from ked_twin.model.integrate import (
+    C,
+    Sim,
+    _add_contact,
+    _creep,
+    _exact_contacts,
+    _solve_contacts,
+    _solve_creep,
+    steady_state,
+)
 from ked_twin.model.machine import nominal
 from ked_twin.model.modal import natural_frequencies
 
@@ -276,6 +285,100 @@ def test_coupled_creep_solves_every_contact_law(vfree, start, r):
     # the velocities up to a few 1e-9 vs from the root (5e-9 vs on J2 in one case drawn), so
     # they are held to 1e-7 vs: a solve with vs 1 % off still fails it
     np.testing.assert_allclose(J * (v - vf), impulse, atol=1e-7 * vs * float(J.max()))
+
+
+# the contacts the kernel builds, by kind: (i_a, g_a, i_b, g_b, offset, friction torque)
+def _kernel_contacts(r: float, mf: float) -> list[tuple]:
+    return [(0, -1.0, -1, 0.0, 16.7 + r, M.Mfb1), (0, 1.0, 1, -1.0, r, M.Mfb2),
+            (2, M.tau_b, 3, -1.0, r, M.Mfb4), (4, 1.0, -1, 0.0, 0.0, mf),
+            (0, 1.0, -1, 0.0, 0.0, M.Mf1), (1, 1.0, -1, 0.0, 0.0, M.Mf2),
+            (2, 1.0, -1, 0.0, 0.0, M.Mf3), (3, 1.0, -1, 0.0, 0.0, M.Mf4)]
+
+
+def _pgs_reference(c, nc, vfree, Jinv, sweeps: int = 20_000):
+    """Projected Gauss-Seidel in plain Python from zero impulses: a second, independent path to
+    the set-valued law's velocities (it may still be short of them after its sweeps: where a
+    sticking belt couples a light inertia to a heavy one it moves by 1e-7 of a bound a sweep)."""
+    P = np.zeros(nc)
+    v = np.array(vfree, dtype=float)
+    for _ in range(sweeps):
+        moved = 0.0
+        for j in range(nc):
+            ia, ga, ib, gb, off, bnd, inv_s = (int(c[j, 0]), c[j, 1], int(c[j, 2]), c[j, 3],
+                                               c[j, 4], c[j, 5], c[j, 6])
+            w = off + ga * v[ia] + (gb * v[ib] if ib >= 0 else 0.0)
+            pn = min(max(P[j] - inv_s * w, -bnd), bnd)
+            dp = pn - P[j]
+            if dp:
+                P[j] = pn
+                v[ia] += ga * dp * Jinv[ia]
+                if ib >= 0:
+                    v[ib] += gb * dp * Jinv[ib]
+                moved = max(moved, abs(dp) / bnd)
+        if moved < 1e-15:
+            break
+    return v
+
+
+def _set_valued_energy(c, nc, v, vfree, J) -> float:
+    """What the set-valued step minimizes: J/2 |v - vfree|^2 + sum_j bound_j |w_j(v)|."""
+    e = 0.5 * float(np.sum(J * (v - vfree) ** 2))
+    for j in range(nc):
+        ib = int(c[j, 2])
+        w = c[j, 4] + c[j, 1] * v[int(c[j, 0])] + (c[j, 3] * v[ib] if ib >= 0 else 0.0)
+        e += c[j, 5] * abs(w)
+    return e
+
+
+@settings(max_examples=300, deadline=None)
+@given(vfree=st.lists(st.floats(-0.05, 0.05), min_size=5, max_size=5),
+       kinds=st.sets(st.integers(0, 7), min_size=1), r=st.floats(-0.01, 0.01),
+       scale=st.floats(0.1, 30.0), rigid=st.booleans())
+@example(vfree=[0.0] * 5, kinds={0, 1, 2, 6, 7}, r=5.960464477539063e-08, scale=2.0,
+         rigid=False)  # a sticking belt 4 drags J4 (plain Gauss-Seidel: 1e5 sweeps short)
+def test_set_valued_contacts_are_solved_exactly(vfree, kinds, r, scale, rigid):
+    """The bare set-valued law on any set of the contacts the kernel builds (the rigid drive
+    leaves out those on J1 and J2), bounds from a tenth to thirty times the machine's, by the
+    exact solve and by the kernel's (Gauss-Seidel, then the exact solve): J (v - vfree) is the
+    sum of the impulses it leaves, each within its bound, opposing its contact's sliding, and a
+    contact inside its bound does not slide (the conditions that make v the minimum of the
+    convex step energy); and no plain Gauss-Seidel, swept from zero, reaches a lower energy."""
+    J = np.array([M.J1, M.J2, M.J3, M.J4, M.J5])
+    Jinv = 1.0 / J
+    dt = 1e-4 * scale
+    vf = np.array(vfree) + np.array([16.7, 16.7, 0.0, 0.0, 0.0])
+    for solve in ("exact", "kernel"):
+        c = np.empty((8, 9))
+        nc = 0
+        for kind, (ia, ga, ib, gb, off, mf) in enumerate(_kernel_contacts(r, 0.5)):
+            if kind in kinds and not (rigid and ia < 2):
+                nc = _add_contact(c, nc, kind, ia, ga, ib, gb, off, mf * dt, 0.0, Jinv)
+        if nc == 0:
+            return
+        v = vf.copy()
+        if solve == "exact":
+            _exact_contacts(c, nc, v, vf, J, np.zeros((5, 8)))
+        else:
+            _solve_contacts(c, nc, v, vf, J, Jinv, np.zeros((5, 8)))
+        bmax = float(np.max(c[:nc, 5]))
+        vscale = bmax * float(Jinv.max())
+        impulse = np.zeros(5)
+        for j in range(nc):
+            ia, ga, ib, gb, off, bnd = (int(c[j, 0]), c[j, 1], int(c[j, 2]), c[j, 3], c[j, 4],
+                                        c[j, 5])
+            P = c[j, 7]
+            w = off + ga * v[ia] + (gb * v[ib] if ib >= 0 else 0.0)
+            assert abs(P) <= bnd * (1.0 + 1e-12)
+            assert P * w <= 1e-12 * bnd * vscale  # the impulse opposes the sliding
+            if abs(P) < bnd * (1.0 - 1e-9):
+                assert abs(w) <= 1e-9 * vscale  # inside its bound: it sticks
+            impulse[ia] += ga * P
+            if ib >= 0:
+                impulse[ib] += gb * P
+        np.testing.assert_allclose(J * (v - vf), impulse, atol=1e-9 * bmax)
+        ref = _pgs_reference(c, nc, vf, Jinv)
+        assert _set_valued_energy(c, nc, v, vf, J) <= (
+            _set_valued_energy(c, nc, ref, vf, J) + 1e-9 * bmax * vscale)
 
 
 @pytest.mark.parametrize("ratio", [0.2, 0.6, 0.9])
