@@ -1129,7 +1129,7 @@ def _scan_pairs(exps, pairs: list[Candidate], say, workers, floor2: float,
         """c's pair scanned (_profile_scan), said as it ends: a scan can take minutes where
         the twin with the pair does not repeat (a play at low speed)."""
         t0 = time.perf_counter()
-        mdl = _profile_scan(exps, c.model, dense)
+        mdl = _profile_scan(exps, c.model, dense, workers)
         say(f"  pair {_names(real_of(c.model))} scanned: fit nrmse {_fit_err(exps, mdl):.4f}"
             f" ({time.perf_counter() - t0:.1f} s)")
         return mdl
@@ -1174,20 +1174,24 @@ DENSE = tuple(np.geomspace(0.4, 2.5, 25))   # 8 % steps: alone, the first took m
 COARSE = (0.6, 0.75, 0.9, 1.1)
 
 
-def _profile_scan(exps: list[Experiment], model: Effects, cheap: bool = False) -> Effects:
+def _profile_scan(exps: list[Experiment], model: Effects, cheap: bool = False,
+                  workers: int = 1) -> Effects:
     """The first effect's size scaled down and up, the second refitted on each: where its fit
     is cheap, every factor of a dense grid is screened (an impact effect's cost has narrow
     holes) by the second's cheap global stage (fitters.SCREENS) or else a few Gauss-Newton
     steps, and the best four get its whole fit; else a coarse grid, refined locally. A
-    nuisance in the model (the offset refitted with the first) stays underneath as it is."""
+    nuisance in the model (the offset refitted with the first) stays underneath as it is.
+    The sizes are fitted side by side on `workers` threads: each fit's solves start from the
+    branch's state or from its own model's, never from another size's, so the answer is the
+    one-thread scan's."""
     nuis = tuple(e for e in model if e.name in fx.NUISANCE)
     real = real_of(model)
     if len(real) != 2:
         return model
     first, second = real
     best: tuple[float, Effects] = (_fit_err(exps, model), model)
-    scored: list[tuple[float, Effects]] = []
-    for scaled in _resized(first, DENSE if cheap else COARSE):
+
+    def refit(scaled: Effect) -> tuple[float, Effects]:
         under = (*nuis, scaled)
         cand: Effects
         if cheap and second.name in SCREENS:
@@ -1195,12 +1199,15 @@ def _profile_scan(exps: list[Experiment], model: Effects, cheap: bool = False) -
         else:
             cand = (*under, *joint_refine(exps, (second,), under, max_nfev=6 if cheap else 12,
                                           check=False, polished=False))
-        scored.append((_fit_err(exps, cand), cand))
-    scored.sort(key=lambda x: x[0])
-    if cheap:
-        refits = [fit_candidate(exps, second.name, cand[:-1], coarse=True)
-                  for _, cand in scored[:4]]
-        scored += [(c.fit_nrmse, c.model) for c in refits if c.error is None]
+        return _fit_err(exps, cand), cand
+
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        scored = list(pool.map(refit, _resized(first, DENSE if cheap else COARSE)))
+        scored.sort(key=lambda x: x[0])
+        if cheap:
+            refits = list(pool.map(lambda sc: fit_candidate(exps, second.name, sc[1][:-1],
+                                                            coarse=True), scored[:4]))
+            scored += [(c.fit_nrmse, c.model) for c in refits if c.error is None]
     for err, cand in scored:
         if err < best[0]:
             best = (err, cand)

@@ -25,7 +25,9 @@ def test_profile_scan_moves_the_first_size_with_an_offset_underneath():
     """A process load and an unbalance, the load given 1.5x its torque: the scan of the first
     effect's size brings it back towards the truth with the unbalance refitted on each,
     and the tachometer offset refitted with the first stays underneath, as it was (before, a
-    model with an offset was returned unscanned)."""
+    model with an offset was returned unscanned). The sizes fitted side by side on two
+    threads give the one-thread scan's answer bit for bit (each on fresh twins, no solve
+    shared)."""
     load = {"torque": 1.2, "from_deg": 230.0, "to_deg": 270.0}
     rec = simulate(PlantConfig(rpm=280.0, cycles=6, seed=71, noise_rel=0.003),
                    [{"name": "process_load", "parameters": load},
@@ -35,7 +37,8 @@ def test_profile_scan_moves_the_first_size_with_an_offset_underneath():
     wrong = 1.5 * load["torque"]
     model = (off, Effect("process_load", {**load, "torque": wrong}),
              Effect("rocker_unbalance", {"torque": 0.3, "phase": 0.5}))
-    out = _profile_scan(exps, model, cheap=True)
+    out = _profile_scan(exps, model, cheap=True, workers=2)
+    assert _profile_scan(_experiments(rec), model, cheap=True, workers=1) == out
     assert [e.name for e in out] == ["tacho_offset", "process_load", "rocker_unbalance"]
     assert out[0] == off
     assert abs(out[1].parameters["torque"] - load["torque"]) < 0.1 * load["torque"], out
@@ -379,7 +382,8 @@ def test_a_pair_above_the_floor_asks_for_the_deferred_seconds_once_and_scans_the
                   300)
     scanned: list[str] = []
     monkeypatch.setattr(sel, "_profile_scan",
-                        lambda _e, model, cheap=False: scanned.append(model[-1].name) or model)
+                        lambda _e, model, cheap=False, _w=1: scanned.append(model[-1].name)
+                        or model)
     monkeypatch.setattr(sel, "_settle", lambda _e, models, _f, _w: models[0])
     asked: list[int] = []
 
