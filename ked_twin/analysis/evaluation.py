@@ -38,6 +38,7 @@ STALL_TOL = 1.5e-3     # below this, a step that no longer helps is the scheme's
 #                        1.5e-3, 0.9144 at 3e-3, along its flat valley; the truth 0.9)
 STALL_OVER_OWN = 1.5   # ... or this times the branch's own cycle-to-cycle change
 OWN_REPEAT_CAP = 1e-2  # ... counted up to 1 % (a rattling branch's 5 % is no repeat at all)
+ORBIT_TOL = 1e-5       # the step floor's solves: the orbit, not where a fit's shooting stops
 
 
 def grid_size(rpm: float, fs: float) -> int:
@@ -201,17 +202,21 @@ class Evaluator:
             ss = _better(ss, m2, self.rpm, p, nodes, x0, self.steps)
         return ss.cycle, ss.x0
 
-    def predict_from_start(self, effects: Effects) -> np.ndarray:
-        """predict() solved afresh from where the finer twin's solves start (the branch's
-        state, or the rebranched kinds'), not from a fit's neighbouring start; uncached, so the
-        fits' own answers stay as they were. Near-undamped modes keep a solve's cycle a few
-        per mille off the orbit it stopped short of, differently from each start (a fitted
-        unbalance at 344.9 rpm: 1.8 % between the two starts, 0.3-0.6 % between the two
-        step sizes from one)."""
+    def predict_orbit(self, effects: Effects, x0: np.ndarray) -> np.ndarray:
+        """predict() on the orbit itself: solved from the cycle-start state x0 until its cycles
+        repeat to ORBIT_TOL (or as near as the scheme's stick-slip lets Newton come),
+        uncached. How far the twin's answer moves with its step, without where each solve's
+        shooting stops: the near-undamped modes leave a solve stopped at a 0.25 % cycle change
+        up to 1.9 % off its orbit, differently from each start and at each step (a fitted
+        unbalance at 344.9 rpm: 1.4-1.9 % between the two steps so stopped, 0.3-0.4 % on the
+        orbits, as for the nominal twin)."""
         dyn = fx.motion_of(effects)
-        if not dyn:
-            return self.predict(effects)
-        return self.measured(effects, self._steady(dyn, None)[0])
+        self.evals += 1
+        _runs.n = runs_here() + 1
+        m2, p, nodes = fx.apply(self.m, self.rpm, self.own + dyn)
+        ss = steady_state(m2, self.rpm, p=p, tab=nodes, x0=x0, max_newton=12, check_cycles=2,
+                          steps_per_period=self.steps, newton_tol=ORBIT_TOL)
+        return self.measured(effects, ss.cycle)
 
     def rebranch(self, effects: Effects, x0: np.ndarray, origin: str) -> None:
         """Solve every model holding the kinds of `effects` from x0 from now on: a steady

@@ -37,21 +37,27 @@ def test_a_view_near_a_model_solves_from_its_settled_state(monkeypatch):
     assert cycle_change(a, b) < 3e-3
 
 
-def test_predict_from_start_solves_from_the_branch_and_leaves_the_fits_answer_cached():
-    """The step floor's coarse side (predict_from_start) is the model solved from the
-    branch's state, as the finer twin's solves start, even where a fit has solved it from a
-    neighbouring model's state; the fit's cached answer stays what it was."""
+def test_predict_orbit_reaches_the_orbit_from_either_start_and_leaves_the_fits_answer_cached():
+    """The step floor's solves (predict_orbit) go on to the orbit itself: from the branch's
+    state and from a neighbouring model's settled state they reach one cycle, within a quarter
+    of what the fit's solves from those two starts differ by (each stops at a cycle change
+    of 0.1 %, the near-undamped modes still ringing differently), which is not where the
+    solve from the branch stopped; the fit's cached answer stays what it was."""
     from ked_twin.analysis.evaluation import View
+    from ked_twin.model.integrate import cycle_change
 
     ev = Evaluator(nominal(), 251.3, 512)
     unb = Effect("rocker_unbalance", {"torque": 0.9, "phase": 2.1})
-    view = View(ev).near(Effect("rocker_unbalance", {"torque": 1.6, "phase": 2.6}))
-    fitted = view.predict(unb).copy()  # solved from the neighbour's settled state
+    near = Effect("rocker_unbalance", {"torque": 1.6, "phase": 2.6})
+    fitted = View(ev).near(near).predict(unb).copy()  # solved from the neighbour's state
     fresh = Evaluator(nominal(), 251.3, 512).predict(unb)  # from the branch
-    assert not np.array_equal(fitted, fresh)
-    assert np.array_equal(ev.predict_from_start((unb,)), fresh)
+    loose = cycle_change(fitted, fresh)
+    assert loose > 1e-3  # the case this test is about
+    from_branch = ev.predict_orbit((unb,), ev.x0)
+    from_near = ev.predict_orbit((unb,), ev.rows_state((near,)))
+    assert cycle_change(from_branch, from_near) < 0.25 * loose
+    assert cycle_change(from_branch, fresh) > 0.5 * loose  # not where the fit's solve stopped
     assert np.array_equal(ev.predict(unb), fitted)
-    assert np.array_equal(ev.predict_from_start(()), ev.nominal)
 
 
 def test_model_runs_are_counted_per_thread_and_never_for_a_sensor_change():
