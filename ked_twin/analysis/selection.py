@@ -769,17 +769,12 @@ def other_branch(exps: list[Experiment], effects: Effects, say: Callable[[str], 
 def step_floor2(exps: list[Experiment], effects: Effects) -> float:
     """Mean square (relative to the select cycles', as pooled) that the effects add to how far
     the twin's answer moves at twice its integration steps, over the nominal twin's own; both
-    on the orbit itself (predict_orbit, from the settled state of the effects' own solve), so
-    that the move is the step's, not where two shootings happened to stop."""
+    on the orbit itself (Evaluator.step_move), so that the move is the step's, not where two
+    shootings happened to stop."""
     num = den = 0.0
     for e in exps:
-        fine, w = e.ev.finer(), 1.0 / e.scale**2
-        moved = []
-        for x in ((), effects):
-            x0 = e.ev.rows_state(x)
-            moved.append(float(np.sum((fine.predict_orbit(x, x0)
-                                       - e.ev.predict_orbit(x, x0)) ** 2)))
-        num += w * (moved[1] - moved[0]) * e.select.shape[0]
+        w = 1.0 / e.scale**2
+        num += w * (e.ev.step_move(effects) - e.ev.step_move(())) * e.select.shape[0]
         den += w * float(np.sum(e.select**2))
     return max(num / den, 0.0)
 
