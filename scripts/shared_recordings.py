@@ -2,13 +2,16 @@
 
     .venv/bin/python scripts/shared_recordings.py [--recordings DIR] [--only S01,S02]
 
-Prints a markdown table (the README's) and exits 1 when a recording fails.
+Prints a markdown table (the README's) and exits 1 when a recording fails. "off the key,
+uncertainties": the parameter furthest off the key, in its reported standard uncertainties
+(how well they cover the truth; not part of the pass).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -28,6 +31,10 @@ def _fmt_effects(effs: list[dict]) -> str:
                                                   e["parameters"].items()) + ")" for e in effs)
 
 
+def _fmt_off(z: float) -> str:
+    return "-" if math.isnan(z) else f"{z:.1f}"
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--recordings", default=str(DEFAULT))
@@ -41,8 +48,8 @@ def main() -> int:
     only = set(filter(None, a.only.split(",")))
     m = nominal()
     print("| recording | speed rpm | recorded | found | NRMSE before -> after | "
-          "named | parameters | error | seconds |")
-    print("|---|---|---|---|---|---|---|---|---|")
+          "named | parameters | error | off the key, uncertainties | seconds |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     fails = 0
     for name in sorted(key):
         if only and name not in only:
@@ -58,7 +65,8 @@ def main() -> int:
               f"{_fmt_effects(r['effects'])} | {v['error_before']:.3f} -> {v['error_after']:.3f}"
               f" | {mark[v['named']]} | {mark[v['parameters']]}"
               f"{' (' + ', '.join(v['details']) + ')' if v['details'] else ''} | "
-              f"{mark[v['error']]} | {time.perf_counter() - t0:.1f} |", flush=True)
+              f"{mark[v['error']]} | {_fmt_off(v['worst_off_in_u'])} | "
+              f"{time.perf_counter() - t0:.1f} |", flush=True)
     return 1 if fails else 0
 
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 import threading
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from typing import Protocol
 
 import numpy as np
@@ -101,7 +102,7 @@ class Evaluator:
         self._jac: np.ndarray | None = None  # the cycle map's at the branch (shared by fits)
         self._near_jacs: dict[tuple, np.ndarray] = {}  # the cycle map's at each near start
         self._finer: Evaluator | None = None
-        self._step_moves: dict[tuple, float] = {}  # step_move's answers, per model and offset
+        self._step_changes: dict[tuple, np.ndarray] = {}  # per model and offset
         self.evals = 0
         self._cache: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._columns: dict[tuple, np.ndarray] = {}
@@ -219,18 +220,26 @@ class Evaluator:
                           steps_per_period=self.steps, newton_tol=ORBIT_TOL)
         return self.measured(effects, ss.cycle)
 
-    def step_move(self, effects: Effects) -> float:
-        """Sum of squares between the finer twin's cycle and this one's, both on the orbit
-        from the settled state of the effects' own solve (predict_orbit): how far the answer
-        moves with the step. Kept per model and tachometer offset: the selection asks for the
-        nominal twin's in every round."""
+    def step_change(self, effects: Effects) -> np.ndarray:
+        """The finer twin's reading minus this one's (predict's grid), both on the orbit from
+        the settled state of the effects' own solve (predict_orbit), the two solved side by
+        side: how far the answer moves with the step, not where two shootings stopped. Kept
+        per model and tachometer offset: the selection asks for the nominal twin's in every
+        round, and the uncertainty for the effects' the floor asked for."""
         key = (_key(fx.motion_of(effects)), _key(effects), self.offset)
-        hit = self._step_moves.get(key)
+        hit = self._step_changes.get(key)
         if hit is None:
             x0 = self.rows_state(effects)
-            hit = self._step_moves[key] = float(np.sum(
-                (self.finer().predict_orbit(effects, x0) - self.predict_orbit(effects, x0)) ** 2))
+            finer = self.finer()
+            with ThreadPoolExecutor(max_workers=2) as pool:
+                fine = pool.submit(finer.predict_orbit, effects, x0)
+                own = self.predict_orbit(effects, x0)
+                hit = self._step_changes[key] = fine.result() - own
         return hit
+
+    def step_move(self, effects: Effects) -> float:
+        """Sum of squares of step_change: how far the answer moves with the step."""
+        return float(np.sum(self.step_change(effects) ** 2))
 
     def rebranch(self, effects: Effects, x0: np.ndarray, origin: str) -> None:
         """Solve every model holding the kinds of `effects` from x0 from now on: a steady
@@ -263,7 +272,7 @@ class Evaluator:
     def _forget_solves(self) -> None:
         """Every solve but the branch's own, which may have started elsewhere now. Not while
         fits run: the selection moves responses between its rounds."""
-        self._step_moves = {k: v for k, v in self._step_moves.items() if not k[0]}
+        self._step_changes = {k: v for k, v in self._step_changes.items() if not k[0]}
         self._solved = {(): self._solved[()]} if () in self._solved else {}
         self._near_jacs.clear()
         self.set_offset(self.offset)

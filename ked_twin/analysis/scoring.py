@@ -33,23 +33,42 @@ def param_error(name: str, pname: str, true: float, found: float, m: Machine) ->
     return rel <= REL_TOL, f"{100 * rel:.1f} %"
 
 
+def off_by_uncertainty(name: str, pname: str, true: float, found: float, u: float) -> float:
+    """How many of the reported standard uncertainties u the found value is off the truth
+    (angles the short way round; nan where nothing was reported, an integer's 0)."""
+    spec = next(p for p in SPECS[name].params if p.name == pname)
+    if spec.integer or not u > 0.0:
+        return math.nan
+    d = found - true
+    if spec.angle:
+        turn = 360.0 if pname.endswith("_deg") else 2.0 * math.pi
+        d = (d + 0.5 * turn) % turn - 0.5 * turn
+    return abs(d) / u
+
+
 def score(report: dict[str, Any], key: dict[str, Any], m: Machine) -> dict[str, Any]:
     """The verdict on one report: named, parameters, error, and an overall pass."""
     want = {e["name"]: e["parameters"] for e in key.get("effects", [])}
     got = {e["name"]: e["parameters"] for e in report.get("effects", [])}
+    unc = {e["name"]: e.get("uncertainty") or {} for e in report.get("effects", [])}
     named = set(want) == set(got)
-    params_ok, details = True, []
+    params_ok, details, offs = True, [], []
     for name, truth in want.items():
         if name not in got:
             continue
         for k, v in truth.items():
-            ok, how = param_error(name, k, float(v), float(got[name].get(k, math.nan)), m)
+            found = float(got[name].get(k, math.nan))
+            ok, how = param_error(name, k, float(v), found, m)
             params_ok &= ok
             details.append(f"{name}.{k} {how}")
+            offs.append(off_by_uncertainty(name, k, float(v), found,
+                                           float(unc[name].get(k, math.nan))))
+    offs = [z for z in offs if not math.isnan(z)]
     spread = max(report.get("cycle_to_cycle_spread") or [0.0])
     err = report["error_after"]["nrmse"]
     err_ok = err <= max(ERROR_TOL, 1.5 * spread)
     return {"named": named, "parameters": params_ok, "error": err_ok,
             "pass": named and params_ok and err_ok, "details": details,
+            "worst_off_in_u": max(offs) if offs else math.nan,
             "found": sorted(got), "expected": sorted(want), "error_after": err,
             "error_before": report["error_before"]["nrmse"]}

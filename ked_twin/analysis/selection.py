@@ -1451,8 +1451,9 @@ def uncertainties(exps: list[Experiment], effects: Effects) -> list[dict[str, fl
     the optimum, s^2 the fit residual's mean square, inflated by the residual's correlation
     length (neighbouring grid points are not independent); in quadrature with how far the
     parameters move where the truth is the twin at twice its integration steps (pinv(J) of
-    that answer's change), a floor under the model's own form error that no noise shows, and
-    with the solves' own jitter (jitter(): a drift that shows little)."""
+    that answer's change, both on the orbit: Evaluator.step_change, not where two shootings
+    stopped), a floor under the model's own form error that no noise shows, and with the
+    solves' own jitter (jitter(): a drift that shows little)."""
     out: list[dict[str, float]] = []
     if not effects:
         return out
@@ -1462,10 +1463,10 @@ def uncertainties(exps: list[Experiment], effects: Effects) -> list[dict[str, fl
     J = sensitivity(exps, effects)
     s2 = float(np.mean(res**2))
     L = correlation_length(res)
-    fine = np.concatenate([e.ev.finer().predict(effects) / e.scale for e in exps])
+    moved_by_step = np.concatenate([e.ev.step_change(effects) / e.scale for e in exps])
     try:
         cov = s2 * L * np.linalg.pinv(J.T @ J)
-        moved = np.linalg.pinv(J) @ (fine - base)
+        moved = np.linalg.pinv(J) @ moved_by_step
         u = np.sqrt(np.clip(np.diag(cov), 0, None) + moved**2 + jitter(exps, effects)**2)
     except np.linalg.LinAlgError:
         u = np.full(len(x0), math.nan)

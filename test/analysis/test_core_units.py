@@ -11,7 +11,13 @@ import pytest
 from ked_twin.analysis.compare import TwinCycle, align_to_tacho, compare_cycle, complete_cycles
 from ked_twin.analysis.offset import correlation_length, estimate
 from ked_twin.analysis.residual import describe, signature
-from ked_twin.analysis.scoring import ANGLE_TOL_DEG, REL_TOL, param_error, score
+from ked_twin.analysis.scoring import (
+    ANGLE_TOL_DEG,
+    REL_TOL,
+    off_by_uncertainty,
+    param_error,
+    score,
+)
 from ked_twin.model import dynamics as d
 from ked_twin.model.integrate import COLS, C
 from ked_twin.model.machine import nominal
@@ -253,6 +259,30 @@ def test_score():
     assert not score(_report(ok, after=0.031, spread=[0.02]), key, M)["error"]
     # nothing in the recording, nothing reported
     assert score(_report([]), {"effects": []}, M)["pass"]
+
+
+def test_score_says_how_many_uncertainties_off_the_key():
+    """The parameter furthest off the key in its own reported uncertainties: angles the short
+    way round, integers and parameters without an uncertainty left out; not part of the pass."""
+    key = {"effects": [{"name": "rocker_unbalance", "parameters": {"torque": 1.0, "phase": 0.1}},
+                       {"name": "belt_meshing", "parameters": {"amplitude": 1e-3, "teeth": 24,
+                                                               "element": 4}}]}
+    rep = _report([("rocker_unbalance", {"torque": 1.02, "phase": TWO_PI + 0.05}),
+                   ("belt_meshing", {"amplitude": 1e-3, "teeth": 25, "element": 4})])
+    rep["effects"][0]["uncertainty"] = {"torque": 0.01, "phase": 0.01}
+    rep["effects"][1]["uncertainty"] = {"amplitude": 0.0, "teeth": 0.0, "element": 0.0}
+    s = score(rep, key, M)
+    assert s["worst_off_in_u"] == pytest.approx(5.0)  # the phase: 0.05 rad the short way
+    assert not s["parameters"]  # the teeth are off, which no uncertainty excuses
+    rep["effects"][0]["uncertainty"] = {"torque": 0.04, "phase": 0.1}
+    assert score(rep, key, M)["worst_off_in_u"] == pytest.approx(0.5)  # now the torque
+    del rep["effects"][0]["uncertainty"]
+    assert math.isnan(score(rep, key, M)["worst_off_in_u"])
+    s = score(_report([("process_load", {"torque": 1.0, "from_deg": 358.0, "to_deg": 20.0})]),
+              {"effects": [{"name": "process_load",
+                            "parameters": {"torque": 1.0, "from_deg": 2.0, "to_deg": 20.0}}]}, M)
+    assert math.isnan(s["worst_off_in_u"])
+    assert off_by_uncertainty("process_load", "from_deg", 2.0, 358.0, 2.0) == pytest.approx(2.0)
 
 
 # --------------------------------------------------------------------------------------------

@@ -67,15 +67,17 @@ def test_a_play_raises_the_floor_and_an_unbalance_does_not():
 
 
 def test_an_unbalance_uncertainty_covers_the_twins_own_step():
-    """Against the plant (another implementation of the spec) an unbalance fits 0.8 % small;
-    the noise's covariance alone (0.0008 N m) put that at 9 standard uncertainties. The
+    """Against the plant (another implementation of the spec) an unbalance fits 0.4 % small;
+    the noise's covariance alone (0.0008 N m) put that at 4.6 standard uncertainties. The
     uncertainty also holds how far the parameters move where the truth is the twin at twice
-    its steps: for the torque that move is most of it (0.0062 in all), and the truth is within
-    4 of them for both parameters (1.2 and 2.5 measured)."""
+    its steps, both on the orbit (Evaluator.step_change): for both parameters that move is
+    most of it (0.0083 N m and 0.0047 rad in all), and the truth is within 1.5 of them (0.43
+    and 0.44 measured; with the finer twin's solve against the cached answer, where each
+    shooting stopped, 1.3 and 2.8)."""
     import math
 
     from ked_twin.analysis.pipeline import analyse
-    from ked_twin.analysis.selection import _model, sensitivity
+    from ked_twin.analysis.selection import sensitivity
 
     truth = {"torque": 0.9, "phase": 2.1}
     p = simulate(PlantConfig(rpm=251.3, cycles=10, seed=7, noise_rel=0.005),
@@ -85,10 +87,10 @@ def test_an_unbalance_uncertainty_covers_the_twins_own_step():
     (e,), (u,) = a.selection.effects, a.selection.uncertainty
     assert e.name == "rocker_unbalance"
     for k in truth:
-        assert abs(e.parameters[k] - truth[k]) < 4 * u[k], (k, e.parameters, u)
+        assert abs(e.parameters[k] - truth[k]) < 1.5 * u[k], (k, e.parameters, u)
     exps = a.experiments
-    fine = np.concatenate([x.ev.finer().predict((e,)) / x.scale for x in exps])
-    moved = np.linalg.pinv(sensitivity(exps, (e,))) @ (fine - _model(exps, (e,)))
+    step = np.concatenate([x.ev.step_change((e,)) / x.scale for x in exps])
+    moved = np.linalg.pinv(sensitivity(exps, (e,))) @ step
     for k, m in zip(("torque", "phase"), moved, strict=True):
         assert u[k] >= abs(m) * (1 - 1e-9), (k, u, moved)
     noise = math.sqrt(u["torque"] ** 2 - moved[0] ** 2)  # what the residual's covariance gives
