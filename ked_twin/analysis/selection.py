@@ -1396,40 +1396,53 @@ def _step(v: float, lo: float, hi: float) -> float:
     return max(abs(v) * 0.02, (hi - lo) * 2e-3)
 
 
+def _models(exps: list[Experiment], models: list[Effects]) -> list[np.ndarray]:
+    """_model of each, solved on two threads: each solve starts from the branch's state (or
+    the response its kinds were moved to), whatever was solved before, so the answers are
+    one thread's."""
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        return list(pool.map(lambda mdl: _model(exps, mdl), models))
+
+
 def sensitivity(exps: list[Experiment], effects: Effects) -> np.ndarray:
     """d(model)/d(parameter) of the effects' free parameters (_pack's order), by central
     differences: columns on the experiments' stacked, scaled grid (_model)."""
     x0, lo, hi = _pack(effects)
-    cols = []
+    models, hs = [], []
     for i, v in enumerate(x0):
         h = _step(v, lo[i], hi[i])
         xp, xm = list(x0), list(x0)
         xp[i], xm[i] = v + h, v - h
-        cols.append((_model(exps, _unpack(effects, xp)) - _model(exps, _unpack(effects, xm)))
-                    / (2 * h))
-    return np.column_stack(cols)
+        models += [_unpack(effects, xp), _unpack(effects, xm)]
+        hs.append(h)
+    preds = _models(exps, models)
+    return np.column_stack([(preds[2 * i] - preds[2 * i + 1]) / (2 * h)
+                            for i, h in enumerate(hs)])
 
 
-JITTER_STEPS = (-3, -2, -1, 0, 1, 2, 3)  # x _step: where a drift's response is sampled
+JITTER_STEPS = (-3, -2, -1, 0, 1, 2, 3)  # x _step: where a size or phase response is sampled
 
 
 def jitter(exps: list[Experiment], effects: Effects) -> np.ndarray:
-    """Per free parameter (_pack's order), how far the solves' own jitter moves it: for a
-    drift of the machine (fx.DRIFTS, a response smooth in its one parameter), the model over
-    JITTER_STEPS about the optimum, fitted sample by sample by a quadratic in it; the rms of
-    what is left, projected on the response's slope there. Each solve stops once its cycles
-    repeat (~0.1 %), a little off the true orbit, differently for each parameter value: where a
-    drift shows little (a friction at 0.03 NRMSE) that is the valley's roughness, which no
-    noise shows (at 334.5 rpm the noise gave Mf2 0.006 N m, the jitter about 0.015, the fit
-    0.01 off). 0 for the others (a load's edges have their spans)."""
+    """Per free parameter (_pack's order), how far the solves' own jitter moves it: for a size
+    or a phase (a response smooth in it: a drift of the machine, a torque, a height, an
+    amplitude), the model over JITTER_STEPS about the optimum, fitted sample by sample by a
+    quadratic in it; the rms of what is left, projected on the response's slope there. Each
+    solve stops once its cycles repeat (~0.1 %), a little off the true orbit, differently for
+    each parameter value: where an effect shows little (a friction at 0.03 NRMSE) or a play's
+    impacts make the cost rough (S06's unbalance phase with a cam backlash: 0.0009 rad from
+    the noise, 0.37 deg off the key, a jitter of 0.0073), that is the valley's roughness,
+    which no noise shows (at 334.5 rpm the noise gave Mf2 0.006 N m, the jitter about 0.015,
+    the fit 0.01 off). 0 for a place or a width on the cam (deg: a load's edges have their
+    spans), whose response moves with the rocker's ringing, not by a quadratic."""
     x0, lo, hi = _pack(effects)
     out = np.zeros(len(x0))
-    drifts = [fx.DRIFTS.get(e.name) == k for e in effects for k in _free(e)]
-    for i in np.flatnonzero(drifts):
+    smooth = [_spec(e.name, k).unit != "deg" for e in effects for k in _free(e)]
+    for i in np.flatnonzero(smooth):
         h = _step(x0[i], lo[i], hi[i])
         xs = np.clip(x0[i] + h * np.array(JITTER_STEPS), lo[i], hi[i])
-        preds = np.array([_model(exps, _unpack(effects, [*x0[:i], float(v), *x0[i + 1:]]))
-                          for v in xs])
+        preds = np.array(_models(exps, [_unpack(effects, [*x0[:i], float(v), *x0[i + 1:]])
+                                        for v in xs]))
         u = (xs - x0[i]) / h
         coef = np.polynomial.polynomial.polyfit(u, preds, 2)
         left = preds - np.polynomial.polynomial.polyval(u, coef).T
@@ -1453,7 +1466,7 @@ def uncertainties(exps: list[Experiment], effects: Effects) -> list[dict[str, fl
     parameters move where the truth is the twin at twice its integration steps (pinv(J) of
     that answer's change, both on the orbit: Evaluator.step_change, not where two shootings
     stopped), a floor under the model's own form error that no noise shows, and with the
-    solves' own jitter (jitter(): a drift that shows little)."""
+    solves' own jitter (jitter(): a size or a phase whose cost is rough)."""
     out: list[dict[str, float]] = []
     if not effects:
         return out

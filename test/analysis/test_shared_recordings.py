@@ -2,7 +2,8 @@
 
 The external oracle this repo's own plant cannot be: each recording's key says what it holds;
 the analysis must name exactly those effects, each parameter within 10 % (angles 10 degrees,
-drifts as their change from nominal), with error_after <= 0.02 on evaluated cycles.
+drifts as their change from nominal), with error_after <= 0.02 on evaluated cycles, and its
+reported uncertainties must cover the key (each parameter within COVER of them).
 """
 
 import json
@@ -15,6 +16,8 @@ from ked_twin.analysis.report import analyse_recordings
 from ked_twin.analysis.scoring import score
 from ked_twin.model.machine import nominal
 
+COVER = 3.0  # standard uncertainties a parameter may be off the key (0.9 at most measured; S06's
+#              unbalance phase was 7 with the solves' jitter taken for drifts only)
 ROOT = Path(__file__).resolve().parents[2].parent / "shared" / "recordings"
 KEY = json.loads((ROOT / "key.json").read_text())["cases"] if (ROOT / "key.json").is_file() \
     else {}
@@ -44,3 +47,4 @@ def test_labelled_recording(name):
     assert len(r["effects"]) == len({e["name"] for e in r["effects"]})
     for e in r["effects"]:  # one standard uncertainty per parameter
         assert set(e["uncertainty"]) == set(e["parameters"])
+    assert not v["worst_off_in_u"] > COVER, (v["worst_off_in_u"], r["effects"])
