@@ -7,12 +7,15 @@ A case passes when the effect named is exactly the drawn one, the error after is
 the error before, and every parameter is within 25 % (angles 15 deg, integers exactly): the
 checks of test/analysis/test_close_loop.py. --pairs: the two-effect cases of effect_cases.PAIRS
 instead, both named (in any order) and every parameter of each within those tolerances. Prints one
-line per case and the rate per effect.
+line per case and the rate per effect; and, over the cases whose effects were named right, how
+many standard uncertainties the parameter furthest from the truth is off (each case's "off Nu";
+how well the reported uncertainties cover the truth).
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from pathlib import Path
@@ -23,6 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from ked_twin.analysis.recording import make_recording
 from ked_twin.analysis.report import analyse_recordings
+from ked_twin.analysis.scoring import off_by_uncertainty
 from ked_twin.model.effects import NAMES
 from ked_twin.model.machine import nominal
 from ked_twin.plant.plant import PlantConfig, simulate
@@ -54,6 +58,7 @@ def main() -> int:
     names = [n for n in NAMES if a.only and n in a.only.split(",")]
     seeds = [int(s) for s in a.seeds.split(",")]
     passed: dict[str, int] = {}
+    offs: list[float] = []  # per case named right: the truth's furthest parameter, in u
     m = nominal()
     for seed in seeds:
         for label, effects, rpm, rng in _cases(seed, names, a.pairs):
@@ -72,16 +77,29 @@ def main() -> int:
                 for e in effects:
                     why += [f"{e.name}.{x}" for x in parameters_off(e, found[e.name])]
             passed[label] = passed.get(label, 0) + (not why)
+            off = math.nan
+            if sorted(found) == sorted(e.name for e in effects):
+                zs = [off_by_uncertainty(e.name, k, float(v), float(found[e.name]["parameters"][k]),
+                                         float(found[e.name]["uncertainty"].get(k, math.nan)))
+                      for e in effects for k, v in e.parameters.items()]
+                off = max((z for z in zs if not math.isnan(z)), default=math.nan)
+                if not math.isnan(off):
+                    offs.append(off)
             params = "; ".join(", ".join(f"{k} {v:.4g}" for k, v in e.parameters.items())
                                for e in effects)
             print(f"seed {seed} {label:20s} at {rpm:5.1f} rpm ({params}): "
                   f"{'pass' if not why else 'FAIL ' + '; '.join(why)} "
                   f"[{r['error_before']['nrmse']:.3f} -> {r['error_after']['nrmse']:.3f}, "
-                  f"{time.perf_counter() - t0:.0f} s]", flush=True)
+                  f"off {off:.1f}u, {time.perf_counter() - t0:.0f} s]", flush=True)
     total = sum(passed.values())
     print(f"passed {total} of {len(passed) * len(seeds)} cases over seeds {a.seeds}")
     for n, k in passed.items():
         print(f"  {n:20s} {k}/{len(seeds)}")
+    if offs:
+        z = np.array(offs)
+        print(f"the truth within 1, 2, 3 standard uncertainties (furthest parameter) in "
+              f"{int(np.sum(z <= 1))}, {int(np.sum(z <= 2))}, {int(np.sum(z <= 3))} of "
+              f"{z.size} cases named right; median {np.median(z):.2f}u, largest {z.max():.1f}u")
     return 0
 
 

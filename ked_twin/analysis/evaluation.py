@@ -224,8 +224,8 @@ class Evaluator:
         """The finer twin's reading minus this one's (predict's grid), both on the orbit from
         the settled state of the effects' own solve (predict_orbit), the two solved side by
         side: how far the answer moves with the step, not where two shootings stopped. Kept
-        per model and tachometer offset: the selection asks for the nominal twin's in every
-        round, and the uncertainty for the effects' the floor asked for."""
+        per model and tachometer offset: the selection's floor asks for the nominal twin's in
+        every round, and the uncertainty again for the final effects'."""
         key = (_key(fx.motion_of(effects)), _key(effects), self.offset)
         hit = self._step_changes.get(key)
         if hit is None:

@@ -71,9 +71,9 @@ def test_an_unbalance_uncertainty_covers_the_twins_own_step():
     the noise's covariance alone (0.0008 N m) put that at 4.6 standard uncertainties. The
     uncertainty also holds how far the parameters move where the truth is the twin at twice
     its steps, both on the orbit (Evaluator.step_change): for both parameters that move is
-    most of it (0.0083 N m and 0.0047 rad in all), and the truth is within 1.5 of them (0.43
-    and 0.44 measured; with the finer twin's solve against the cached answer, where each
-    shooting stopped, 1.3 and 2.8)."""
+    most of it (0.0083 N m and 0.0047 rad, of 0.0087 and 0.0057 with the solves' jitter), and
+    the truth is within 1.5 of them (0.41 and 0.37 measured; with the finer twin's solve
+    against the cached answer, where each shooting stopped, 1.3 and 2.8)."""
     import math
 
     from ked_twin.analysis.pipeline import analyse
