@@ -1437,7 +1437,7 @@ def jitter(exps: list[Experiment], effects: Effects) -> np.ndarray:
     spans), whose response moves with the rocker's ringing, not by a quadratic."""
     x0, lo, hi = _pack(effects)
     out = np.zeros(len(x0))
-    smooth = [_spec(e.name, k).unit != "deg" for e in effects for k in _free(e)]
+    smooth = [not _spec(e.name, k).on_cam for e in effects for k in _free(e)]
     for i in np.flatnonzero(smooth):
         h = _step(x0[i], lo[i], hi[i])
         xs = np.clip(x0[i] + h * np.array(JITTER_STEPS), lo[i], hi[i])

@@ -31,6 +31,12 @@ class Param:
     integer: bool = False
     angle: bool = False  # a phase: periodic, not bounded
 
+    @property
+    def on_cam(self) -> bool:
+        """A place or a width on the cam (deg: a load's edge, a profile's centre or width, where
+        the tachometer fires), not a size or a phase."""
+        return self.unit == "deg"
+
 
 @dataclass(frozen=True)
 class EffectSpec:
