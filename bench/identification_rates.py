@@ -26,7 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from ked_twin.analysis.recording import make_recording
 from ked_twin.analysis.report import analyse_recordings
-from ked_twin.analysis.scoring import off_by_uncertainty
+from ked_twin.analysis.scoring import worst_off_in_u
 from ked_twin.model.effects import NAMES
 from ked_twin.model.machine import nominal
 from ked_twin.plant.plant import PlantConfig, simulate
@@ -79,10 +79,7 @@ def main() -> int:
             passed[label] = passed.get(label, 0) + (not why)
             off = math.nan
             if sorted(found) == sorted(e.name for e in effects):
-                zs = [off_by_uncertainty(e.name, k, float(v), float(found[e.name]["parameters"][k]),
-                                         float(found[e.name]["uncertainty"].get(k, math.nan)))
-                      for e in effects for k, v in e.parameters.items()]
-                off = max((z for z in zs if not math.isnan(z)), default=math.nan)
+                off = worst_off_in_u({e.name: e.parameters for e in effects}, r["effects"])
                 if not math.isnan(off):
                     offs.append(off)
             params = "; ".join(", ".join(f"{k} {v:.4g}" for k, v in e.parameters.items())

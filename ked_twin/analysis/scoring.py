@@ -21,7 +21,7 @@ ERROR_TOL = 0.02
 
 def param_error(name: str, pname: str, true: float, found: float, m: Machine) -> tuple[bool, str]:
     """(within tolerance, how far off as text) for one parameter of one effect."""
-    spec = next(p for p in SPECS[name].params if p.name == pname)
+    spec = SPECS[name].param(pname)
     if spec.integer:
         return abs(found - true) < 1e-9, f"{found:g} vs {true:g}"
     if spec.angle:
@@ -36,7 +36,7 @@ def param_error(name: str, pname: str, true: float, found: float, m: Machine) ->
 def off_by_uncertainty(name: str, pname: str, true: float, found: float, u: float) -> float:
     """How many of the reported standard uncertainties u the found value is off the truth
     (angles the short way round; nan where nothing was reported, an integer's 0)."""
-    spec = next(p for p in SPECS[name].params if p.name == pname)
+    spec = SPECS[name].param(pname)
     if spec.integer or not u > 0.0:
         return math.nan
     d = found - true
@@ -46,29 +46,34 @@ def off_by_uncertainty(name: str, pname: str, true: float, found: float, u: floa
     return abs(d) / u
 
 
+def worst_off_in_u(truths: dict[str, dict[str, float]], effects: list[dict[str, Any]]) -> float:
+    """The parameter furthest off the truth in its own reported uncertainty, over the true
+    effects that the report's `effects` (each with its "uncertainty") hold; nan if none has one."""
+    found = {e["name"]: e for e in effects}
+    offs = [off_by_uncertainty(name, k, float(v), float(found[name]["parameters"].get(k, math.nan)),
+                               float((found[name].get("uncertainty") or {}).get(k, math.nan)))
+            for name, truth in truths.items() if name in found for k, v in truth.items()]
+    return max((z for z in offs if not math.isnan(z)), default=math.nan)
+
+
 def score(report: dict[str, Any], key: dict[str, Any], m: Machine) -> dict[str, Any]:
     """The verdict on one report: named, parameters, error, and an overall pass."""
     want = {e["name"]: e["parameters"] for e in key.get("effects", [])}
     got = {e["name"]: e["parameters"] for e in report.get("effects", [])}
-    unc = {e["name"]: e.get("uncertainty") or {} for e in report.get("effects", [])}
     named = set(want) == set(got)
-    params_ok, details, offs = True, [], []
+    params_ok, details = True, []
     for name, truth in want.items():
         if name not in got:
             continue
         for k, v in truth.items():
-            found = float(got[name].get(k, math.nan))
-            ok, how = param_error(name, k, float(v), found, m)
+            ok, how = param_error(name, k, float(v), float(got[name].get(k, math.nan)), m)
             params_ok &= ok
             details.append(f"{name}.{k} {how}")
-            offs.append(off_by_uncertainty(name, k, float(v), found,
-                                           float(unc[name].get(k, math.nan))))
-    offs = [z for z in offs if not math.isnan(z)]
     spread = max(report.get("cycle_to_cycle_spread") or [0.0])
     err = report["error_after"]["nrmse"]
     err_ok = err <= max(ERROR_TOL, 1.5 * spread)
     return {"named": named, "parameters": params_ok, "error": err_ok,
             "pass": named and params_ok and err_ok, "details": details,
-            "worst_off_in_u": max(offs) if offs else math.nan,
+            "worst_off_in_u": worst_off_in_u(want, report.get("effects", [])),
             "found": sorted(got), "expected": sorted(want), "error_after": err,
             "error_before": report["error_before"]["nrmse"]}

@@ -1305,7 +1305,7 @@ def _pack(effects: Effects) -> tuple[list[float], list[float], list[float]]:
 
 def _spec(name: str, key: str) -> fx.Param:
     """The declared parameter `key` of effect `name`."""
-    return next(p for p in fx.SPECS[name].params if p.name == key)
+    return fx.SPECS[name].param(key)
 
 
 def _unpack(effects: Effects, x) -> Effects:

@@ -44,6 +44,10 @@ class EffectSpec:
     params: tuple[Param, ...]
     doc: str
 
+    def param(self, name: str) -> Param:
+        """The declared parameter `name`."""
+        return next(p for p in self.params if p.name == name)
+
 
 SPECS: dict[str, EffectSpec] = {s.name: s for s in (
     EffectSpec("cam_backlash", (Param("g3", "rad", 0.0, 6e-3),),

@@ -93,7 +93,7 @@ def parameters_off(true: Effect, found: dict, rel: float = 0.25, deg: float = 15
         got = float(found["parameters"].get(k, math.nan))
         ok, how = param_error(true.name, k, float(v), got, m)
         if not ok:  # param_error's own tolerances are the shared recordings' (10 %, 10 deg)
-            spec = next(p for p in SPECS[true.name].params if p.name == k)
+            spec = SPECS[true.name].param(k)
             if spec.integer:
                 off.append(f"{k} {how}")
             elif spec.angle:
