@@ -535,8 +535,15 @@ def _wide_centre(ev: FitView, target: np.ndarray, q: dict[str, float],
     cost = sse(ev, target, "cam_profile_error", q)
     if not _worth_another(ev, target, cost, "the bump's wide centre scan"):
         return q
-    for sign in (1.0, -1.0):
-        start = next((t for t in (*top, *screened) if t["height"] * sign > 0.0), None)
+    starts = [next((t for t in (*top, *screened) if t["height"] * sign > 0.0), None)
+              for sign in (1.0, -1.0)]
+    # and the refined fit's own size and width with the other sign, about its place: a deep
+    # dent mimics a bump a few degrees on, and its screened start is far off (at 283.3 rpm a
+    # 1.6 mrad dent at 50.9 deg, 23.8 wide, was fitted as a 1.4 mrad bump at 60.2, 0.075
+    # left, the screen's dent clipped to the bound at 30.3 deg; the truth leaves 0.004 and
+    # 0.12 one degree off)
+    starts.append({**q, "height": -q["height"]})
+    for start in starts:
         if start is None:
             continue
         scanned = [{**start, "center_deg": float(c % 360.0)} for c in start["center_deg"]

@@ -93,6 +93,18 @@ def test_a_large_dent_is_found_in_its_narrow_hole(tmp_path):
     assert abs(got["center_deg"] - dent["center_deg"]) < 1.0, got
 
 
+def test_a_deep_dent_that_mimics_a_bump_a_few_degrees_on_is_a_dent(tmp_path):
+    """A 1.6 mrad dent at 50.9 deg, 23.8 deg wide, at 283.3 rpm (a seed-7 draw of a dent with
+    a meshing error): it leaves 0.004 at the truth and 0.12 one degree off; the screen's best
+    dent was clipped to the height's bound 20 deg early, and a 1.4 mrad bump at 60.2 deg was
+    named (0.075). The fitted bump's place and width, as a dent, scanned about it, is the
+    start that reaches the truth."""
+    dent = {"height": -0.0016088, "center_deg": 50.858, "width_deg": 23.771}
+    got = _found_alone(tmp_path, 283.25715, 5, "cam_profile_error", dent)
+    assert got["height"] == pytest.approx(dent["height"], rel=0.05), got
+    assert abs(got["center_deg"] - dent["center_deg"]) < 1.0, got
+
+
 @pytest.mark.slow
 @pytest.mark.release  # 2-3 min; CI has this pair's shake (test_selection) and the bump with
 def test_two_effects_at_once_are_both_found_and_fitted(tmp_path):  # friction (below)

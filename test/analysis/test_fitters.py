@@ -58,4 +58,29 @@ def test_a_cams_wide_centre_scan_starts_each_sign_even_where_the_ranked_starts_h
     screened = [*bumps, {"height": -1e-3, "center_deg": 87.8, "width_deg": 19.0}]
     got = fitters._wide_centre(None, None, dict(bumps[0]), bumps, screened)
     assert got["height"] < 0.0 and abs(got["center_deg"] - dent["center_deg"]) <= 2.5, got
-    assert [q["height"] > 0.0 for q in refined] == [True, False]
+    # each sign's screened start, then the fitted bump's own place and width as a dent
+    assert [q["height"] > 0.0 for q in refined] == [True, False, False]
+
+
+def test_a_cams_wide_centre_scan_tries_the_fitted_bumps_place_as_a_dent(monkeypatch):
+    """A deep dent does not answer as its linear response does: the screen's best dent lies
+    far off (clipped to the bound, 30 deg early at 283.3 rpm), and a bump a few degrees on was
+    fitted. The fitted bump's own size and width with the other sign, scanned about its place,
+    reaches the dent's narrow hole (a synthetic cost; no model run)."""
+    import ked_twin.analysis.fitters as fitters
+
+    dent_at = 51.0
+
+    def cost(_ev, _target, _name, q):
+        if q["height"] > 0.0:
+            return 0.05
+        return 0.01 + 0.04 * (abs(q["center_deg"] - dent_at) > 1.5)
+
+    monkeypatch.setattr(fitters, "sse", cost)
+    monkeypatch.setattr(fitters, "_worth_another", lambda *a, **k: True)
+    monkeypatch.setattr(fitters, "_refine_profile", lambda _ev, _t, q: dict(q))
+    bump = {"height": 1.4e-3, "center_deg": 60.2, "width_deg": 22.4}
+    far_dent = {"height": -5e-3, "center_deg": 20.0, "width_deg": 28.0}
+    got = fitters._wide_centre(None, None, dict(bump), [bump], [bump, far_dent])
+    assert got["height"] == -bump["height"] and got["width_deg"] == bump["width_deg"], got
+    assert abs(got["center_deg"] - dent_at) <= 1.5, got
