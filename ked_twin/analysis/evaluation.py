@@ -39,6 +39,8 @@ STALL_TOL = 1.5e-3     # below this, a step that no longer helps is the scheme's
 #                        1.5e-3, 0.9144 at 3e-3, along its flat valley; the truth 0.9)
 STALL_OVER_OWN = 1.5   # ... or this times the branch's own cycle-to-cycle change
 OWN_REPEAT_CAP = 1e-2  # ... counted up to 1 % (a rattling branch's 5 % is no repeat at all)
+RESCUE_OVER = 5e-3     # a fit's solve whose cycles change more (or 3x the branch's own) is
+#                        rescued by a transient, and does not repeat if it still does after it
 ORBIT_TOL = 1e-5       # the step floor's solves: the orbit, not where a fit's shooting stops
 
 
@@ -110,6 +112,7 @@ class Evaluator:
         # branches are found at STEPS: at another step the branch's cycle is solved again
         self._solved: dict[tuple, tuple[np.ndarray, np.ndarray]] = (
             {(): (branch.steady.cycle, branch.x0)} if steps == STEPS else {})
+        self._changes: dict[tuple, float] = {(): branch.change}  # per model solved: its repeat
         # another steady response, found with some effects, that every model holding their
         # kinds is solved from (rebranch): per set of kinds, (those effects, its state, origin)
         self.rebranched: dict[frozenset[str], tuple[Effects, np.ndarray, str]] = {}
@@ -131,6 +134,12 @@ class Evaluator:
         machine is a small change of the branch's and repeats no better (at 124.7 rpm the branch
         repeats to 0.6-0.8 %: Newton to 0.1 % stalled at 0.2 % and spent 30 cycles a solve)."""
         return min(max(NEWTON_TOL, self.nominal_change), NEWTON_TOL_MAX)
+
+    @property
+    def repeat_tol(self) -> float:
+        """Cycle change above which a fit's solve is rescued, and does not repeat if it still
+        changes that much after the rescue: RESCUE_OVER, or 3x the branch's own repeat."""
+        return max(RESCUE_OVER, 3 * self.nominal_change)
 
     @property
     def stall_tol(self) -> float:
@@ -179,14 +188,25 @@ class Evaluator:
         dyn = fx.motion_of(effects)
         if _key(dyn) != key:  # what the sensors read changes no motion: the motion's solve
             return self._solve(dyn, near)
-        out = self._steady(dyn, near)
+        cycle, x0, change = self._steady(dyn, near)
         if len(self._solved) > 4096:
             self._solved = {(): self._solved[()]}
+            self._changes = {(): self._changes[()]}
             self._near_jacs.clear()
-        self._solved[key] = out
+        self._solved[key] = out = (cycle, x0)
+        self._changes[key] = change
         return out
 
-    def _steady(self, dyn: Effects, near: Effects | None) -> tuple[np.ndarray, np.ndarray]:
+    def repeats(self, effects: Effects, near: Effects | None = None) -> bool:
+        """Whether the steady cycle of the machine with effects (solved from near's settled
+        state where not solved yet) repeats to repeat_tol: a cycle that does not is one sample
+        of a response that changes from cycle to cycle."""
+        dyn = fx.motion_of(effects)
+        self._solve(dyn, near)
+        return self._changes.get(_key(dyn), 0.0) <= self.repeat_tol
+
+    def _steady(self, dyn: Effects, near: Effects | None
+                ) -> tuple[np.ndarray, np.ndarray, float]:
         """The shooting solve behind _solve (uncached): dyn holds no measurement effect."""
         self.evals += 1
         _runs.n = runs_here() + 1
@@ -200,9 +220,9 @@ class Evaluator:
                           check_cycles=2, steps_per_period=self.steps,
                           jacobian=jac, newton_tol=self.newton_tol,
                           stall_tol=self.stall_tol)
-        if ss.change > max(5e-3, 3 * self.nominal_change):
+        if ss.change > self.repeat_tol:
             ss = _better(ss, m2, self.rpm, p, nodes, x0, self.steps)
-        return ss.cycle, ss.x0
+        return ss.cycle, ss.x0, ss.change
 
     def predict_orbit(self, effects: Effects, x0: np.ndarray) -> np.ndarray:
         """predict() on the orbit itself: solved from the cycle-start state x0 until its cycles
@@ -416,6 +436,8 @@ class FitView(Protocol):
 
     def predict(self, effect: Effect | Effects | None) -> np.ndarray: ...
 
+    def repeats(self, effect: Effect | Effects | None) -> bool: ...
+
     def features(self, fn: Callable[[View], np.ndarray]) -> np.ndarray: ...
 
     def near(self, effect: Effect) -> FitView: ...
@@ -454,6 +476,10 @@ class View:
 
     def predict(self, effect: Effect | Effects | None) -> np.ndarray:
         return self.ev.predict(self._with(effect), self.start)
+
+    def repeats(self, effect: Effect | Effects | None) -> bool:
+        """Whether the model with the effect repeats (Evaluator.repeats)."""
+        return self.ev.repeats(self._with(effect), self.start)
 
     def near(self, effect: Effect) -> View:
         """This view, its solves started from the settled state of base + effect."""
@@ -498,6 +524,9 @@ class Stack:
 
     def predict(self, effect: Effect | Effects | None) -> np.ndarray:
         return self._cat([v.predict(effect) for v in self.views])
+
+    def repeats(self, effect: Effect | Effects | None) -> bool:
+        return all(v.repeats(effect) for v in self.views)
 
     def features(self, fn: Callable[[View], np.ndarray]) -> np.ndarray:
         return self._cat([fn(v) for v in self.views])

@@ -291,7 +291,7 @@ def fit_ripple(ev: FitView, target: np.ndarray) -> dict[str, float]:
     """A speed ripple: every order's linear pair (size and phase), its phase scanned on the
     full model; a grid where the response is far from linear (a ripple on a belt mode); the
     best three refined. A race's first pass scans the pair's best RIPPLE_FIRST orders and
-    refines the best one."""
+    refines the best one, where its model repeats."""
     amp_hi = bounds("input_speed_ripple")["amplitude"][1]
     o_lo, o_hi = (round(v) for v in bounds("input_speed_ripple")["order"])
     modes = natural_frequencies(ev.m, "low")[0]
@@ -328,6 +328,13 @@ def fit_ripple(ev: FitView, target: np.ndarray) -> dict[str, float]:
     best = sorted(found.values(), key=lambda f: f[0])
     out = []
     for _, p in best[:3 if dear("the runners-up's refinement") else 1]:
+        # a point whose model does not repeat is one sample of a response that changes from
+        # cycle to cycle, and a local search only chases it (at 124.7 rpm an order-3 ripple on
+        # the 6 Hz mode: 18 solves, each rescued and none repeating, 2.4 s of a 22 s analysis)
+        if not ev.repeats(Effect("input_speed_ripple", p)) and not dear(
+                "refining a ripple that does not repeat"):
+            out.append(p)
+            continue
         q = refine(ev, target, "input_speed_ripple", ["amplitude", "phase"],
                    [p["amplitude"], p["phase"]], [0.0, p["phase"] - math.pi],
                    [amp_hi, p["phase"] + math.pi], {"order": p["order"]}, max_nfev=25)

@@ -165,3 +165,21 @@ def test_the_twin_starts_on_the_response_its_machine_file_carries():
     assert first_origin(carried_start(again, RPM_TWO)[0]) == other.origin
     assert carried_start(carrying, 0.96 * 396.36) is None
     assert carried_start(carrying, 0.0) is None
+
+
+def test_a_model_that_does_not_repeat_is_said_so():
+    """repeats(): the nominal branch and a small unbalance repeat; an order-3 ripple on the
+    6 Hz mode at 124.7 rpm does not, even after its rescue (a fit's first pass leaves such a
+    point unrefined). Asked after predict, it costs no solve."""
+    from ked_twin.model.effects import Effect
+
+    ev = Evaluator(nominal(), 124.7, 512)
+    ripple = (Effect("input_speed_ripple", {"amplitude": 0.00129, "order": 3, "phase": 4.067}),)
+    unb = (Effect("rocker_unbalance", {"torque": 0.05, "phase": 1.0}),)
+    assert ev.repeats(())
+    ev.predict(unb)
+    runs = ev.evals
+    assert ev.repeats(unb)
+    assert ev.evals == runs
+    assert not ev.repeats(ripple)
+    assert ev.evals == runs + 1

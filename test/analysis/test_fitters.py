@@ -84,3 +84,49 @@ def test_a_cams_wide_centre_scan_tries_the_fitted_bumps_place_as_a_dent(monkeypa
     got = fitters._wide_centre(None, None, dict(bump), [bump], [bump, far_dent])
     assert got["height"] == -bump["height"] and got["width_deg"] == bump["width_deg"], got
     assert abs(got["center_deg"] - dent_at) <= 1.5, got
+
+
+class _RippleView:
+    """A ripple's response linear in (amplitude cos phase, amplitude sin phase) on two orders'
+    shapes (order 3 the target's), with a switch for whether every model repeats."""
+
+    def __init__(self, repeats: bool, n: int = 360):
+        from ked_twin.model.machine import nominal
+
+        self.m, self.rpms, self._repeats = nominal(), (300.0,), repeats
+        x = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
+        self.x, self.nominal = x, np.zeros(n)
+
+    def predict(self, effect: Effect) -> np.ndarray:
+        p = effect.parameters
+        return 100.0 * p["amplitude"] * np.sin(p["order"] * self.x + p["phase"])
+
+    def repeats(self, _effect: Effect) -> bool:
+        return self._repeats
+
+    def near(self, _effect: Effect) -> "_RippleView":
+        return self
+
+
+@pytest.mark.parametrize("repeats", [True, False])
+def test_a_race_first_pass_refines_a_ripple_only_where_its_model_repeats(monkeypatch, repeats):
+    """A point whose model does not repeat is one sample of a response that changes from cycle
+    to cycle: the first pass leaves its refinement to the full fit, noted as skipped; where it
+    repeats, the first pass refines it, and the full fit refines in either case."""
+    import ked_twin.analysis.fitters as fitters
+
+    view = _RippleView(repeats)
+    target = view.predict(Effect("input_speed_ripple",
+                                 {"amplitude": 2e-3, "order": 3, "phase": 1.0}))
+    refined: list[dict] = []
+    real = fitters.refine
+    monkeypatch.setattr(fitters, "refine",
+                        lambda *a, **k: refined.append(a[4]) or real(*a, **k))
+    with fitters.first_pass() as skipped:
+        got = fitters.fit_ripple(view, target)
+    assert got["order"] == 3
+    assert bool(refined) == repeats
+    assert ("refining a ripple that does not repeat" in skipped) == (not repeats)
+    refined.clear()
+    fitters.fit_ripple(view, target)
+    assert refined
