@@ -2,11 +2,14 @@
 rules, recorded by the independent plant, analysed by close_loop (one run).
 
     .venv/bin/python bench/identification_rates.py [--seeds 1,2,3,4] [--only NAME,...] [--pairs]
+        [--pairs-of A+B,C+D,...]
 
 A case passes when the effect named is exactly the drawn one, the error after is at most half
 the error before, and every parameter is within 25 % (angles 15 deg, integers exactly): the
 checks of test/analysis/test_close_loop.py. --pairs: the two-effect cases of effect_cases.PAIRS
-instead, both named (in any order) and every parameter of each within those tolerances. Prints one
+instead, both named (in any order) and every parameter of each within those tolerances;
+--pairs-of: these pairs instead of PAIRS, drawn by the same rules (pair k of the list from seed
+k, as PAIRS's are: a combination the tests never draw). Prints one
 line per case and the rate per effect; and, over the cases whose effects were named right, how
 many standard uncertainties the parameter furthest from the truth is off (each case's "off Nu";
 how well the reported uncertainties cover the truth).
@@ -33,14 +36,14 @@ from ked_twin.plant.plant import PlantConfig, simulate
 from test.analysis.effect_cases import PAIRS, draw_case, draw_pair, parameters_off
 
 
-def _cases(seed: int, names: list[str], pairs: bool):
+def _cases(seed: int, names: list[str], pairs: tuple[tuple[str, str], ...] | None):
     if pairs:
-        for k, pair in enumerate(PAIRS):
+        for k, pair in enumerate(pairs):
             label = "+".join(pair)
             if names and not set(pair) & set(names):
                 continue
             rng = np.random.default_rng(seed * 1000 + k)
-            effects, rpm = draw_pair(k, rng)
+            effects, rpm = draw_pair(k, rng, pairs)
             yield label, effects, rpm, rng
     else:
         for name in names or NAMES:
@@ -54,14 +57,23 @@ def main() -> int:
     ap.add_argument("--seeds", default="1,2,3,4")
     ap.add_argument("--only", default="")
     ap.add_argument("--pairs", action="store_true", help="two effects at once")
+    ap.add_argument("--pairs-of", default="", metavar="A+B,...",
+                    help="two effects at once, these pairs instead of the tests' PAIRS")
     a = ap.parse_args()
+    pairs = PAIRS if a.pairs else None
+    if a.pairs_of:
+        pairs = tuple(tuple(p.split("+")) for p in a.pairs_of.split(","))
+        bad = [n for p in pairs for n in p if n not in NAMES] + [
+            "+".join(p) for p in pairs if len(p) != 2]
+        if bad:
+            ap.error(f"--pairs-of: not a pair of effect names: {', '.join(bad)}")
     names = [n for n in NAMES if a.only and n in a.only.split(",")]
     seeds = [int(s) for s in a.seeds.split(",")]
     passed: dict[str, int] = {}
     offs: list[float] = []  # per case named right: the truth's furthest parameter, in u
     m = nominal()
     for seed in seeds:
-        for label, effects, rpm, rng in _cases(seed, names, a.pairs):
+        for label, effects, rpm, rng in _cases(seed, names, pairs):
             p = simulate(PlantConfig(rpm=rpm, cycles=10, noise_rel=0.003,
                                      seed=int(rng.integers(1_000_000))), list(effects))
             t0 = time.perf_counter()

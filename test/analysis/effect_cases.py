@@ -1,6 +1,7 @@
 """Seeded draws of every effect of EFFECTS.md, at sizes a recording shows above its noise."""
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -111,10 +112,12 @@ PAIRS = (("cam_backlash", "rocker_unbalance"), ("belt_stiffness_loss", "process_
          ("cam_profile_error", "friction_increase"), ("belt_meshing", "rocker_unbalance"))
 
 
-def draw_pair(k: int, rng: np.random.Generator) -> tuple[tuple[Effect, Effect], float]:
-    """Pair k of PAIRS, drawn like single cases, at a repeating speed both can be judged at,
-    where the plant with both still repeats and shows each of the two on top of the other."""
-    a, b = PAIRS[k % len(PAIRS)]
+def draw_pair(k: int, rng: np.random.Generator, pairs: Sequence[tuple[str, str]] = PAIRS
+              ) -> tuple[tuple[Effect, Effect], float]:
+    """Pair k of pairs (PAIRS), drawn like single cases, at a repeating speed both can be
+    judged at, where the plant with both still repeats and shows each of the two on top of
+    the other."""
+    a, b = pairs[k % len(pairs)]
     lo = max(speed_range(a)[0], speed_range(b)[0])
     hi = min(speed_range(a)[1], speed_range(b)[1])
     while True:
