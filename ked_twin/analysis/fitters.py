@@ -533,8 +533,9 @@ def _wide_centre(ev: FitView, target: np.ndarray, q: dict[str, float],
                  ) -> dict[str, float]:
     """Where the refined bump or dent is still worth another start, the linear screen's best
     start of each sign (of top, its leading starts, else of all it screened: top may hold one
-    sign only) with its centre scanned every degree over PROFILE_WIDE_DEG either way (height
-    and width as screened), each sign's best point refined, kept where better. A large dent
+    sign only) and the refined fit itself with the other sign, each with its centre scanned
+    every degree over PROFILE_WIDE_DEG either way (height and width as they are), each scan's
+    best point refined, kept where better. A large dent
     does not answer as its linear response does, and its cost is a hole a few degrees wide:
     at 370.4 rpm a 1.9 mrad dent at 103.4 deg, 22 deg wide, leaves 0.005 and 0.13-0.2 from
     3 deg either side; the screen's nearest dent was at 87.8 deg, refined to 86.5 (0.25), and
