@@ -294,6 +294,7 @@ class Evaluator:
         fits run: the selection moves responses between its rounds."""
         self._step_changes = {k: v for k, v in self._step_changes.items() if not k[0]}
         self._solved = {(): self._solved[()]} if () in self._solved else {}
+        self._changes = {(): self._changes[()]}
         self._near_jacs.clear()
         self.set_offset(self.offset)
 
