@@ -330,7 +330,7 @@ def fit_ripple(ev: FitView, target: np.ndarray) -> dict[str, float]:
     for _, p in best[:3 if dear("the runners-up's refinement") else 1]:
         # a point whose model does not repeat is one sample of a response that changes from
         # cycle to cycle, and a local search only chases it (at 124.7 rpm an order-3 ripple on
-        # the 6 Hz mode: 18 solves, each rescued and none repeating, 2.4 s of a 22 s analysis)
+        # the 6 Hz mode: 18 solves, most of them rescued by a transient, 2.4 s of 22)
         if not ev.repeats(Effect("input_speed_ripple", p)) and not dear(
                 "refining a ripple that does not repeat"):
             out.append(p)
