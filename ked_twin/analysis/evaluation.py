@@ -108,11 +108,11 @@ class Evaluator:
         self.evals = 0
         self._cache: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._columns: dict[tuple, np.ndarray] = {}
-        # per model solved: its steady cycle and the state it settled on (a near search's start);
-        # branches are found at STEPS: at another step the branch's cycle is solved again
-        self._solved: dict[tuple, tuple[np.ndarray, np.ndarray]] = (
-            {(): (branch.steady.cycle, branch.x0)} if steps == STEPS else {})
-        self._changes: dict[tuple, float] = {(): branch.change}  # per model solved: its repeat
+        # per model solved: its steady cycle, the state it settled on (a near search's start)
+        # and its cycle-to-cycle change (repeats); branches are found at STEPS: at another step
+        # the branch's cycle is solved again
+        self._solved: dict[tuple, tuple[np.ndarray, np.ndarray, float]] = (
+            {(): (branch.steady.cycle, branch.x0, branch.change)} if steps == STEPS else {})
         # another steady response, found with some effects, that every model holding their
         # kinds is solved from (rebranch): per set of kinds, (those effects, its state, origin)
         self.rebranched: dict[frozenset[str], tuple[Effects, np.ndarray, str]] = {}
@@ -179,8 +179,9 @@ class Evaluator:
         return self.branch.origin if kinds is None else self.rebranched[kinds][2]
 
     def _solve(self, effects: Effects, near: Effects | None = None
-               ) -> tuple[np.ndarray, np.ndarray]:
-        """(steady cycle, settled cycle-start state) of the machine with effects (see rows)."""
+               ) -> tuple[np.ndarray, np.ndarray, float]:
+        """(steady cycle, settled cycle-start state, cycle-to-cycle change) of the machine with
+        effects (see rows)."""
         key = _key(effects)
         hit = self._solved.get(key)
         if hit is not None:
@@ -188,22 +189,18 @@ class Evaluator:
         dyn = fx.motion_of(effects)
         if _key(dyn) != key:  # what the sensors read changes no motion: the motion's solve
             return self._solve(dyn, near)
-        cycle, x0, change = self._steady(dyn, near)
+        out = self._steady(dyn, near)
         if len(self._solved) > 4096:
             self._solved = {(): self._solved[()]}
-            self._changes = {(): self._changes[()]}
             self._near_jacs.clear()
-        self._solved[key] = out = (cycle, x0)
-        self._changes[key] = change
+        self._solved[key] = out
         return out
 
     def repeats(self, effects: Effects, near: Effects | None = None) -> bool:
         """Whether the steady cycle of the machine with effects (solved from near's settled
         state where not solved yet) repeats to repeat_tol: a cycle that does not is one sample
         of a response that changes from cycle to cycle."""
-        dyn = fx.motion_of(effects)
-        self._solve(dyn, near)
-        return self._changes.get(_key(dyn), 0.0) <= self.repeat_tol
+        return self._solve(fx.motion_of(effects), near)[2] <= self.repeat_tol
 
     def _steady(self, dyn: Effects, near: Effects | None
                 ) -> tuple[np.ndarray, np.ndarray, float]:
@@ -294,7 +291,6 @@ class Evaluator:
         fits run: the selection moves responses between its rounds."""
         self._step_changes = {k: v for k, v in self._step_changes.items() if not k[0]}
         self._solved = {(): self._solved[()]} if () in self._solved else {}
-        self._changes = {(): self._changes[()]}
         self._near_jacs.clear()
         self.set_offset(self.offset)
 
